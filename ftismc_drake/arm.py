@@ -1,0 +1,52 @@
+"""Building the simulated arm and the controller's model of it from a scenario."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.multibody.parsing import Parser
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import RevoluteJoint, SpatialInertia
+
+from .models import model_path, scaled_sdf
+
+
+def add_arm(
+    plant: MultibodyPlant,
+    model: str,
+    *,
+    mass_scale: float = 1.0,
+    length_scale: float = 1.0,
+) -> None:
+    """Parses the arm into `plant` (not finalised), optionally with scaled masses and lengths."""
+    parser = Parser(plant)
+    if mass_scale == 1.0 and length_scale == 1.0:
+        parser.AddModels(str(model_path(model)))
+    else:
+        parser.AddModelsFromString(scaled_sdf(model, mass_scale, length_scale), "sdf")
+
+
+def add_payload(plant: MultibodyPlant, frame: str, mass: float, point) -> None:
+    """Welds a point mass `mass` (kg) at `point` (m, in `frame`) onto the arm (not finalised)."""
+    F = plant.GetFrameByName(frame)
+    body = plant.AddRigidBody(
+        "payload", SpatialInertia.PointMass(mass, np.zeros(3)), F.body().model_instance()
+    )
+    plant.WeldFrames(F, body.body_frame(), RigidTransform(np.asarray(point, dtype=float)))
+
+
+def set_joint_damping(plant: MultibodyPlant, damping) -> None:
+    """Viscous friction (N m s/rad) on each revolute joint, in joint order (not finalised)."""
+    joints = [
+        plant.get_joint(i) for i in plant.GetJointIndices() if isinstance(plant.get_joint(i), RevoluteJoint)
+    ]
+    for joint, value in zip(joints, damping):
+        joint.set_default_damping(float(value))
+
+
+def make_model_plant(model: str, *, mass_scale: float = 1.0, length_scale: float = 1.0) -> MultibodyPlant:
+    """A finalised continuous plant used only as the controller's model of the arm."""
+    plant = MultibodyPlant(0.0)
+    add_arm(plant, model, mass_scale=mass_scale, length_scale=length_scale)
+    plant.Finalize()
+    return plant

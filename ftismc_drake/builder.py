@@ -1,0 +1,244 @@
+"""Builds the paper's diagram (DESIGN.md) for a scenario and a controller, and simulates it."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from pydrake.geometry import SceneGraph
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput, Saturation, VectorLogSink
+
+from .admittance import AdmittanceFilter
+from .arm import add_arm, add_payload, make_model_plant, set_joint_damping
+from .controllers import Gains, make_controller, split_name
+from .controllers.base import Execution
+from .disturbance import LumpedDisturbance
+from .human_force import HumanForce
+from .scenario import Scenario
+from .task_space import TaskKinematics, TaskSelection
+from .trajectory import DesiredTrajectory
+
+# A controller factory takes what a controller needs and returns a diagram with the port
+# contract of `controllers.build_controller`; a registered name is the usual way to get one.
+ControllerFactory = Callable[[Gains, MultibodyPlant, TaskSelection, Execution, np.ndarray], Diagram]
+
+
+@dataclass
+class BuiltDiagram:
+    """The pieces of a built scenario diagram that callers need to run and read it."""
+
+    diagram: Diagram
+    plant: MultibodyPlant
+    scene_graph: SceneGraph
+    model_plant: MultibodyPlant
+    controller: Diagram
+    controller_name: str
+    task: TaskSelection
+    kinematics: TaskKinematics
+    loggers: dict[str, VectorLogSink]
+    systems: dict = field(default_factory=dict)
+
+
+def task_selection(scenario: Scenario, plant: MultibodyPlant) -> TaskSelection:
+    """The task of the scenario; an empty task_origin is the initial end-effector position."""
+    a = scenario.arm
+    origin = tuple(a.task_origin)
+    task = TaskSelection(a.ee_frame, tuple(a.ee_point), tuple(a.task_axes), (0.0,) * len(a.task_axes))
+    if not origin:
+        origin = tuple(TaskKinematics(plant, task).position(np.asarray(a.q0, dtype=float)))
+    return TaskSelection(a.ee_frame, tuple(a.ee_point), tuple(a.task_axes), origin)
+
+
+def execution_of(scenario: Scenario) -> Execution:
+    return Execution(scenario.control.mode, 1.0 / scenario.control.rate_hz)
+
+
+def build_diagram(
+    scenario: Scenario,
+    controller: str | ControllerFactory,
+    *,
+    builder: DiagramBuilder | None = None,
+) -> BuiltDiagram:
+    """The full closed loop: trajectory -> admittance -> controller -> arm, with the human push,
+    the lumped disturbance and loggers for every signal. `controller` is a registered name
+    (see `controllers.CONTROLLER_NAMES`) or a factory with the controller port contract.
+    """
+    scenario.validate()
+    if isinstance(controller, str):
+        split_name(controller)  # unknown names fail before anything is built
+    builder = builder or DiagramBuilder()
+    a, mm = scenario.arm, scenario.mismatch
+    plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.0), builder)
+    add_arm(plant, a.model)
+    if mm.payload_kg > 0:
+        add_payload(plant, a.ee_frame, mm.payload_kg, mm.payload_point)
+    if mm.joint_friction:
+        set_joint_damping(plant, mm.joint_friction)
+    plant.Finalize()
+    n = plant.num_velocities()
+    q0 = np.asarray(a.q0, dtype=float)
+    if q0.size != plant.num_positions():
+        from .validation import ConfigError
+
+        raise ConfigError("arm.q0", f"must have {plant.num_positions()} entries for {a.model}, got {q0.size}")
+
+    model_plant = make_model_plant(
+        a.model,
+        mass_scale=1.0 + mm.mass_error_percent / 100.0,
+        length_scale=1.0 + mm.length_error_percent / 100.0,
+    )
+    task = task_selection(scenario, plant)
+    kin = TaskKinematics(plant, task)
+    execution = execution_of(scenario)
+    q_posture = np.asarray(scenario.gains.posture.q_posture or a.q0, dtype=float)
+
+    if isinstance(controller, str):
+        name = controller
+        ctrl = make_controller(name, scenario.gains, model_plant, task, execution, q_posture)
+    else:
+        ctrl = controller(scenario.gains, model_plant, task, execution, q_posture)
+        name = ctrl.get_name()
+    builder.AddNamedSystem("controller", ctrl)
+
+    t = scenario.trajectory
+    traj = builder.AddNamedSystem(
+        "desired_trajectory", DesiredTrajectory(t.center, t.radius, t.rate, t.e1, t.e2, t.phase)
+    )
+    h = scenario.human
+    human = builder.AddNamedSystem(
+        "human_force",
+        HumanForce(plant, a.ee_frame, a.ee_point, task.selector(), h.amplitudes, h.t_on, h.t_off, h.ramp),
+    )
+    adm = scenario.admittance
+    admittance = builder.AddNamedSystem(
+        "admittance", AdmittanceFilter(adm.mass, adm.damping, adm.stiffness)
+    )
+    builder.Connect(traj.get_output_port(), admittance.GetInputPort("desired"))
+    builder.Connect(human.GetOutputPort("task_force"), admittance.GetInputPort("force"))
+    builder.Connect(human.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
+    builder.Connect(admittance.get_output_port(), ctrl.GetInputPort("reference"))
+    builder.Connect(plant.get_state_output_port(), ctrl.GetInputPort("plant_state"))
+
+    tau_port = ctrl.GetOutputPort("generalized_force")
+    if a.torque_limit:
+        limit = np.asarray(a.torque_limit, dtype=float)
+        sat = builder.AddNamedSystem("torque_limit", Saturation(-limit, limit))
+        builder.Connect(tau_port, sat.get_input_port())
+        tau_port = sat.get_output_port()
+    builder.Connect(tau_port, plant.get_actuation_input_port())
+
+    systems = {"trajectory": traj, "human": human, "admittance": admittance}
+    if scenario.disturbance.enabled:
+        dist = builder.AddNamedSystem(
+            "lumped_disturbance",
+            LumpedDisturbance(n, scenario.disturbance.joints, scenario.disturbance.scale),
+        )
+        builder.Connect(plant.get_state_output_port(), dist.get_input_port())
+        builder.Connect(dist.get_output_port(), plant.get_applied_generalized_force_input_port())
+        systems["disturbance"] = dist
+
+    period = scenario.metrics.log_period
+    sources = {
+        "state": plant.get_state_output_port(),
+        "desired": traj.get_output_port(),
+        "reference": admittance.get_output_port(),
+        "f_e": human.GetOutputPort("task_force"),
+        "u": ctrl.GetOutputPort("task_force"),
+        "tau": tau_port,
+    }
+    if ctrl.HasOutputPort("sliding_variable"):
+        sources["sigma"] = ctrl.GetOutputPort("sliding_variable")
+        sources["u0"] = ctrl.GetOutputPort("nominal_task_force")
+    loggers = {}
+    for key, port in sources.items():
+        loggers[key] = LogVectorOutput(port, builder, period)
+        loggers[key].set_name(f"log_{key}")
+    diagram = builder.Build()
+    diagram.set_name(f"ftismc_{scenario.name}_{name}")
+    return BuiltDiagram(diagram, plant, scene_graph, model_plant, ctrl, name, task, kin, loggers, systems)
+
+
+@dataclass
+class SimulationResult:
+    """Logs and scores of one run.
+
+    logs: arrays keyed t, q, v, x, x_r, xdot_r, xddot_r, x_d, f_e, u, tau [, sigma, u0]; signals are (dim x samples).
+    summary: the JSON-ready scores (see `summarize`).
+    """
+
+    logs: dict[str, np.ndarray]
+    summary: dict
+
+
+def initial_state(scenario: Scenario, n: int) -> np.ndarray:
+    v0 = np.asarray(scenario.arm.v0 or np.zeros(n), dtype=float)
+    return np.concatenate([np.asarray(scenario.arm.q0, dtype=float), v0])
+
+
+def collect_logs(built: BuiltDiagram, context) -> dict[str, np.ndarray]:
+    """Reads every logger and adds the true task position x computed from the simulated arm."""
+    d = built.task.dim
+    logs = {}
+    for key, logger in built.loggers.items():
+        log = logger.FindLog(context)
+        logs.setdefault("t", log.sample_times().copy())
+        logs[key] = log.data().copy()
+    n = built.plant.num_positions()
+    state = logs.pop("state")
+    logs["q"], logs["v"] = state[:n], state[n:]
+    ref, des = logs.pop("reference"), logs.pop("desired")
+    logs["x_r"], logs["x_d"] = ref[:d], des[:d]
+    logs["xdot_r"], logs["xddot_r"] = ref[d : 2 * d], ref[2 * d :]
+    logs["x"] = np.column_stack([built.kinematics.position(q) for q in logs["q"].T]) if logs["q"].size else np.zeros((d, 0))
+    return logs
+
+
+def simulate(
+    scenario: Scenario,
+    controller: str | ControllerFactory,
+    *,
+    duration: float | None = None,
+) -> SimulationResult:
+    """Builds and runs the scenario with Drake's Simulator; returns logs and scores."""
+    built = build_diagram(scenario, controller)
+    duration = scenario.duration if duration is None else float(duration)
+    simulator = Simulator(built.diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    context = simulator.get_mutable_context()
+    plant_context = built.plant.GetMyMutableContextFromRoot(context)
+    built.plant.SetPositionsAndVelocities(plant_context, initial_state(scenario, built.plant.num_velocities()))
+    start = time.perf_counter()
+    simulator.Initialize()
+    simulator.AdvanceTo(duration)
+    wall = time.perf_counter() - start
+    logs = collect_logs(built, context)
+    summary = summarize(scenario, built.controller_name, logs, duration)
+    summary.update(
+        steps=int(simulator.get_num_steps_taken()),
+        derivative_evaluations=int(simulator.get_integrator().get_num_derivative_evaluations()),
+        wall_s=round(wall, 3),
+    )
+    return SimulationResult(logs, summary)
+
+
+def summarize(scenario: Scenario, controller: str, logs: dict[str, np.ndarray], duration: float) -> dict:
+    from .metrics import tracking_summary
+
+    e = logs["x"] - logs["x_r"]
+    h = scenario.human
+    pushes = any(a != 0.0 for a in h.amplitudes)
+    summary = {"controller": controller, "scenario": scenario.name, "mode": scenario.control.mode,
+               "duration": duration}
+    summary.update(
+        tracking_summary(
+            logs["t"], e, logs["tau"], band=scenario.metrics.settling_band,
+            window_start=scenario.metrics.rmse_after,
+            settle_until=h.t_on if pushes and h.t_on < duration else None,
+        )
+    )
+    return summary

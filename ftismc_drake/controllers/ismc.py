@@ -1,0 +1,173 @@
+"""The integral sliding-mode layer (Section 3.2-3.3): u = u0 + u_s over any nominal law.
+
+The layer takes the nominal task force u0 on an input port, so any `NominalController` (or any
+system with a `task_force` output of the right size) can sit under it unchanged.
+
+    sigma = s(t) - s(0) - z,   z_dot = s_dot evaluated with Xi u0 + Gamma - xddot_r   (eq 14, 25)
+    sigma_dot = T1 (Xi u_s + Psi)                                                    (eq 16, 27)
+    u_s = Xi^-1 (-(rho + eps) sw(sigma) - reach(sigma))                              (eq 17)
+
+s(0) is a discrete state of the context, captured by an initialization event.
+"""
+
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.framework import Context, DiscreteValues
+
+from ..switching import SWITCHING_KINDS, sig, switch
+from ..validation import (
+    require_choice,
+    require_greater,
+    require_nonnegative,
+    require_open_interval,
+    require_positive,
+)
+from .base import Execution, TaskSpaceLaw
+from .surfaces import SurfaceGains, make_surface
+
+
+@dataclass
+class SwitchingConfig:
+    """The discontinuous part of the reaching law.
+
+    kind: "sign" (eq 17 as printed), "saturation" (boundary layer of width phi) or
+        "super_twisting" (second-order sliding mode, the paper's Remark 2).
+    rho: bound on |Psi_i| of Assumption 1, m/s^2 (checked along every run).
+    epsilon: margin added to rho, m/s^2.
+    phi: boundary-layer half-width, in units of sigma (used by "saturation").
+    st_k1, st_k2: super-twisting gains: u_s contains -st_k1 [sigma]^(1/2) + w with
+        w_dot = -st_k2 sign(sigma); units m/s^2 per sigma^(1/2) and m/s^3.
+    """
+
+    kind: str = "sign"
+    rho: float = 40.0
+    epsilon: float = 1.0
+    phi: float = 0.01
+    st_k1: float = 15.0
+    st_k2: float = 60.0
+
+    def validate(self, prefix: str) -> None:
+        require_choice(f"{prefix}.kind", self.kind, SWITCHING_KINDS)
+        require_positive(f"{prefix}.rho", self.rho)
+        require_nonnegative(f"{prefix}.epsilon", self.epsilon)
+        require_positive(f"{prefix}.phi", self.phi)
+        require_positive(f"{prefix}.st_k1", self.st_k1)
+        require_positive(f"{prefix}.st_k2", self.st_k2)
+
+
+@dataclass
+class ReachingGains:
+    """The continuous part of the reaching law (Section 4: k3 = 20, k4 = 50, p = 5/7, q = 5/3).
+
+    k3, k4, p, q: fixed-time reaching terms k3 [sigma]^p + k4 [sigma]^q of eq 17.
+    linear_k: the linear reaching term k sigma of the traditional ISMC layer, 1/s.
+    """
+
+    k3: float = 20.0
+    k4: float = 50.0
+    p: float = 5.0 / 7.0
+    q: float = 5.0 / 3.0
+    linear_k: float = 20.0
+
+    def validate(self, prefix: str) -> None:
+        require_positive(f"{prefix}.k3", self.k3)
+        require_positive(f"{prefix}.k4", self.k4)
+        require_positive(f"{prefix}.linear_k", self.linear_k)
+        require_open_interval(f"{prefix}.p", self.p, 0.0, 1.0)
+        require_greater(f"{prefix}.q", self.q, 1.0)
+
+    def reaching_bound(self, task_dim: int) -> float:
+        """T_r of eq 22 / eq 28_5, seconds, for N = task_dim."""
+        p, q, N = self.p, self.q, task_dim
+        return 1.0 / (2 ** ((p + 1) / 2) * self.k3 * (1 - (p + 1) / 2)) + 1.0 / (
+            2 ** ((q + 1) / 2) * self.k4 * N ** ((1 - q) / 2) * ((q + 1) / 2 - 1)
+        )
+
+
+class IntegralSlidingModeLayer(TaskSpaceLaw):
+    """ISMC over a nominal law.
+
+    Inputs:  `task_state`, `reference`, `nominal_task_force` (u0, d).
+    Outputs: `task_force` (u = u0 + u_s), `sliding_variable` (sigma), `surface` (s).
+    State:   z (d) [and w (d) for super-twisting] as continuous or discrete state; s(0) (d) as
+             a discrete state set at initialization.
+    """
+
+    def __init__(
+        self,
+        surface: str,
+        surface_gains: SurfaceGains,
+        reaching: ReachingGains,
+        switching: SwitchingConfig,
+        task_dim: int,
+        num_velocities: int,
+        execution: Execution,
+    ):
+        super().__init__(task_dim, num_velocities, execution)
+        self.surface_kind = surface
+        self._surface = make_surface(surface, surface_gains)
+        self.reaching, self.switching = reaching, switching
+        self._sta = switching.kind == "super_twisting"
+        d = task_dim
+        self._u0_port = self.DeclareVectorInputPort("nominal_task_force", d)
+        self._s0_group = self.DeclareDiscreteState(d)
+        self.DeclareInitializationDiscreteUpdateEvent(self._capture_s0)
+        self._declare_integral(2 * d if self._sta else d)
+        deps = self._input_tickets() | {self._state_ticket(), self.discrete_state_ticket(self._s0_group)}
+        self._declare_task_force(self.task_force, {self._u0_port.ticket()} | deps)
+        self.DeclareVectorOutputPort(
+            "sliding_variable", d, lambda c, out: out.SetFromVector(self.sigma(c)),
+            prerequisites_of_calc=deps,
+        )
+        self.DeclareVectorOutputPort(
+            "surface", d,
+            lambda c, out: out.SetFromVector(self._surface_value(self._tracking(c))),
+            prerequisites_of_calc=self._input_tickets(),
+        )
+
+    def _surface_value(self, tr) -> np.ndarray:
+        return self._surface.value(tr.e, tr.edot)
+
+    def _capture_s0(self, context: Context, discrete_state: DiscreteValues) -> None:
+        discrete_state.get_mutable_vector(self._s0_group).SetFromVector(
+            self._surface_value(self._tracking(context))
+        )
+
+    def s0(self, context: Context) -> np.ndarray:
+        """s(0) of this context, as captured at initialization."""
+        return context.get_discrete_state(self._s0_group).value()
+
+    def sigma(self, context: Context) -> np.ndarray:
+        """sigma = s - s(0) - z (eq 14 / eq 25); zero at t = 0 by construction."""
+        tr = self._tracking(context)
+        z = self._integral(context)[: self._d]
+        return self._surface_value(tr) - self.s0(context) - z
+
+    def _switching_accel(self, context: Context, sigma: np.ndarray) -> np.ndarray:
+        """The task acceleration -(rho+eps) sw(sigma) - reach(sigma) of eq 17 (before Xi^-1)."""
+        sw, r = self.switching, self.reaching
+        if self.surface_kind == "linear":
+            reach = r.linear_k * sigma
+        else:
+            reach = r.k3 * sig(sigma, r.p) + r.k4 * sig(sigma, r.q)
+        if self._sta:
+            w = self._integral(context)[self._d :]
+            return -sw.st_k1 * sig(sigma, 0.5) + w - reach
+        return -(sw.rho + sw.epsilon) * switch(sigma, sw.kind, sw.phi) - reach
+
+    def task_force(self, context: Context) -> np.ndarray:
+        tr = self._tracking(context)
+        u0 = self._u0_port.Eval(context)
+        sigma = self.sigma(context)
+        return u0 + np.linalg.solve(tr.ts.Xi, self._switching_accel(context, sigma))  # eq 17
+
+    def _integrand(self, context: Context) -> np.ndarray:
+        tr = self._tracking(context)
+        u0 = self._u0_port.Eval(context)
+        eddot_nominal = tr.ts.Xi @ u0 + tr.ts.Gamma - tr.xddot_r
+        z_dot = self._surface.nominal_rate(tr.e, tr.edot, eddot_nominal)  # eq 14 / eq 25
+        if not self._sta:
+            return z_dot
+        return np.concatenate([z_dot, -self.switching.st_k2 * np.sign(self.sigma(context))])

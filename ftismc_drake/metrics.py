@@ -1,0 +1,57 @@
+"""Scores of a run: RMSE per task axis, settling time into a band, peak torque.
+
+The one metrics module of the package: the CLI, the reproduction and every study use these.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def rmse(e: np.ndarray) -> np.ndarray:
+    """Root-mean-square of each row of e (axes x samples) over uniformly spaced samples."""
+    return np.sqrt(np.mean(np.square(e), axis=1))
+
+
+def rmse_after(t: np.ndarray, e: np.ndarray, t0: float) -> np.ndarray:
+    """RMSE per axis over the samples with t >= t0."""
+    return rmse(e[:, t >= t0])
+
+
+def settling_time(t: np.ndarray, e: np.ndarray, band: float, t_end: float | None = None) -> float | None:
+    """First time after which max_i |e_i| stays <= band until t_end (default: the last sample).
+
+    Returns None when the error is still outside the band at t_end.
+    """
+    mask = t <= (t[-1] if t_end is None else t_end)
+    tt, err = t[mask], np.max(np.abs(e[:, mask]), axis=0)
+    outside = np.nonzero(err > band)[0]
+    if outside.size == 0:
+        return float(tt[0])
+    last = outside[-1]
+    if last == tt.size - 1:
+        return None
+    return float(tt[last + 1])
+
+
+def peak_abs(values: np.ndarray) -> list[float]:
+    """max |value| per row (e.g. per joint torque)."""
+    return [float(v) for v in np.max(np.abs(values), axis=1)]
+
+
+def tracking_summary(t: np.ndarray, e: np.ndarray, tau: np.ndarray, *, band: float,
+                     window_start: float, settle_until: float | None) -> dict:
+    """The standard scores of a run, as plain floats for JSON.
+
+    rmse: whole run; rmse_after_1s: from t = 1 s; rmse_windowed: from `window_start`;
+    settling_time: into `band`, before `settle_until` (the human push); max_abs_tau: per joint.
+    """
+    return {
+        "rmse": [float(v) for v in rmse(e)],
+        "rmse_after_1s": [float(v) for v in rmse_after(t, e, 1.0)],
+        "rmse_window_start": float(window_start),
+        "rmse_windowed": [float(v) for v in rmse_after(t, e, window_start)],
+        "settling_band": float(band),
+        "settling_time": settling_time(t, e, band, settle_until),
+        "max_abs_tau": peak_abs(tau),
+    }

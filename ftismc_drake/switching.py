@@ -1,0 +1,62 @@
+"""The signed-power function [x]^a and the switching functions of the sliding-mode laws.
+
+Every controller in the package takes these from here, so the convention for [x]^a (the paper's
+notation, below eq 12: [x]^a = |x|^a sign(x), elementwise) is defined exactly once.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+SWITCHING_KINDS = ("sign", "saturation", "super_twisting")
+
+
+def sig(x: np.ndarray, a: float) -> np.ndarray:
+    """[x]^a = |x|^a sign(x), elementwise (the paper's notation, eq 12)."""
+    return np.sign(x) * np.abs(x) ** a
+
+
+def sig_derivative(x: np.ndarray, a: float) -> np.ndarray:
+    """d[x]^a/dx = a |x|^(a-1); infinite at x = 0 when a < 1 (the singularity of eq 13)."""
+    with np.errstate(divide="ignore"):
+        return a * np.abs(x) ** (a - 1.0)
+
+
+def sig_c1(x: np.ndarray, a: float, delta: float) -> np.ndarray:
+    """[x]^a outside |x| <= delta, and inside it the odd quadratic c1 x + c2 x|x| that matches
+    [x]^a in value and slope at |x| = delta, so the result is C1 with a bounded derivative.
+
+    This is the nonsingular treatment of the backstepping stabilising function (erratum 7 in
+    docs/assumptions.md): fixed-time outside the band, exponential inside it.
+    """
+    ax = np.abs(x)
+    c1 = (2.0 - a) * delta ** (a - 1.0)
+    c2 = (a - 1.0) * delta ** (a - 2.0)
+    inner = c1 * x + c2 * x * ax
+    return np.where(ax > delta, np.sign(x) * ax**a, inner)
+
+
+def sig_c1_derivative(x: np.ndarray, a: float, delta: float) -> np.ndarray:
+    """Derivative of sig_c1; bounded by (2 - a) delta^(a-1) for 0 < a < 1."""
+    ax = np.abs(x)
+    c1 = (2.0 - a) * delta ** (a - 1.0)
+    c2 = (a - 1.0) * delta ** (a - 2.0)
+    with np.errstate(divide="ignore"):
+        outer = a * np.where(ax > delta, ax, delta) ** (a - 1.0)
+    return np.where(ax > delta, outer, c1 + 2.0 * c2 * ax)
+
+
+def saturation(x: np.ndarray, phi: float) -> np.ndarray:
+    """sat(x / phi): the boundary-layer replacement of sign(x), linear inside |x| < phi."""
+    return np.clip(x / phi, -1.0, 1.0)
+
+
+def switch(x: np.ndarray, kind: str, phi: float) -> np.ndarray:
+    """The discontinuous part of the reaching law: sign(x) (eq 17) or its boundary layer.
+
+    The super-twisting option has its own state and is composed in the ISMC layer from
+    `sig(x, 0.5)` and `np.sign`, so here it maps to sign for the integral channel.
+    """
+    if kind == "saturation":
+        return saturation(x, phi)
+    return np.sign(x)

@@ -1,0 +1,179 @@
+"""The task-space model of an arm: x, xdot, J, Jdot v, Xi = J M^-1 J^T and Gamma (eq 2-5).
+
+`TaskSpaceModel` is the single place in the package where these are computed. It evaluates its
+own (controller-side) `MultibodyPlant`, so the controller's model of the robot can differ from
+the simulated one. The result is one cached abstract output port: Drake computes it once per
+context and every controller system in the diagram reads the same object.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import Frame, JacobianWrtVariable
+from pydrake.systems.framework import Context, LeafSystem
+
+AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
+
+
+@dataclass(frozen=True)
+class TaskSelection:
+    """Which end-effector point the task tracks, and along which world axes.
+
+    frame: the frame attached to the end effector, e.g. "ee".
+    point: the tracked point's position in that frame, metres.
+    axes: world axes that make up the task coordinates, e.g. ("x", "z") for a vertical plane.
+    origin: world position (metres, one entry per task axis) that the task coordinates are
+        measured from; x = S p_EE - origin.
+    """
+
+    frame: str
+    point: tuple[float, float, float]
+    axes: tuple[str, ...]
+    origin: tuple[float, ...]
+
+    @property
+    def dim(self) -> int:
+        return len(self.axes)
+
+    def selector(self) -> np.ndarray:
+        """S, the (dim x 3) matrix that picks the task axes out of a world vector."""
+        S = np.zeros((self.dim, 3))
+        for row, name in enumerate(self.axes):
+            S[row, AXIS_INDEX[name]] = 1.0
+        return S
+
+
+@dataclass(frozen=True)
+class TaskState:
+    """Everything a task-space law needs at one instant (eq 5), from the controller's model.
+
+    x, xdot: task position (m) and velocity (m/s).
+    J: task Jacobian dx/dv, (d x n).  Jdot_v: Jdot v, (d,), m/s^2.
+    Xi: J M^-1 J^T, (d x d), the inverse task inertia of eq 5.
+    Gamma: Jdot v - J M^-1 (C v - tau_g), (d,), m/s^2 (eq 5 with erratum 4).
+    null_projector: I - J^T Jbar^T (n x n) with Jbar = M^-1 J^T Xi^-1, the dynamically
+        consistent null space of the task; zero when the arm is not redundant.
+    tau_g: generalized gravity forces of the model, (n,).
+    q, v: the joint state the above was computed at.
+    """
+
+    x: np.ndarray
+    xdot: np.ndarray
+    J: np.ndarray
+    Jdot_v: np.ndarray
+    Xi: np.ndarray
+    Gamma: np.ndarray
+    null_projector: np.ndarray
+    tau_g: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+
+    @classmethod
+    def zeros(cls, d: int, n: int) -> "TaskState":
+        """A placeholder of the right shapes (model value for ports)."""
+        zd, zn = np.zeros(d), np.zeros(n)
+        return cls(x=zd, xdot=zd, J=np.zeros((d, n)), Jdot_v=zd, Xi=np.eye(d), Gamma=zd,
+                   null_projector=np.zeros((n, n)), tau_g=zn, q=zn, v=zn)
+
+
+class TaskKinematics:
+    """Task-space kinematics and dynamics of one `MultibodyPlant`, evaluated at a joint state.
+
+    Holds a scratch plant context that is fully overwritten on every call, so it carries no
+    state between calls; the systems and the post-processing code share this one class.
+    """
+
+    def __init__(self, plant: MultibodyPlant, task: TaskSelection):
+        self.plant = plant
+        self.task = task
+        self._frame: Frame = plant.GetFrameByName(task.frame)
+        self._point = np.asarray(task.point, dtype=float).reshape(3, 1)
+        self._S = task.selector()
+        self._rows = [AXIS_INDEX[a] for a in task.axes]
+        self._origin = np.asarray(task.origin, dtype=float)
+        self._scratch = plant.CreateDefaultContext()
+        self._redundant = plant.num_velocities() > task.dim
+
+    def position(self, q: np.ndarray) -> np.ndarray:
+        """x(q) = S p_EE(q) - origin, metres."""
+        self.plant.SetPositions(self._scratch, q)
+        return self.world_point()[self._rows] - self._origin
+
+    def world_point(self) -> np.ndarray:
+        """World position of the tracked point at the scratch context's state."""
+        return self.plant.CalcPointsPositions(
+            self._scratch, self._frame, self._point, self.plant.world_frame()
+        )[:, 0]
+
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """The (d x n) task Jacobian at q."""
+        self.plant.SetPositions(self._scratch, q)
+        return self._translational_jacobian()[self._rows]
+
+    def _translational_jacobian(self) -> np.ndarray:
+        world = self.plant.world_frame()
+        return self.plant.CalcJacobianTranslationalVelocity(
+            self._scratch, JacobianWrtVariable.kV, self._frame, self._point, world, world
+        )
+
+    def evaluate(self, qv: np.ndarray) -> TaskState:
+        """All task quantities of eq 2-5 at the joint state qv = [q; v]."""
+        plant, ctx, rows = self.plant, self._scratch, self._rows
+        n = plant.num_positions()
+        q, v = qv[:n], qv[n:]
+        plant.SetPositionsAndVelocities(ctx, qv)
+        world = plant.world_frame()
+        J = self._translational_jacobian()[rows]
+        Jdot_v = plant.CalcBiasTranslationalAcceleration(
+            ctx, JacobianWrtVariable.kV, self._frame, self._point, world, world
+        )[rows, 0]
+        M = plant.CalcMassMatrix(ctx)
+        tau_g = plant.CalcGravityGeneralizedForces(ctx)
+        bias = plant.CalcBiasTerm(ctx) - tau_g
+        # One factorisation of M serves both Xi and Gamma.
+        sol = np.linalg.solve(M, np.column_stack([J.T, bias]))
+        Minv_JT, Minv_bias = sol[:, :-1], sol[:, -1]
+        Xi = J @ Minv_JT
+        Gamma = Jdot_v - J @ Minv_bias
+        if self._redundant:
+            Jbar = np.linalg.solve(Xi, Minv_JT.T).T  # M^-1 J^T Xi^-1
+            null_projector = np.eye(n) - J.T @ Jbar.T
+        else:
+            null_projector = np.zeros((n, n))
+        x = self.world_point()[rows] - self._origin
+        return TaskState(
+            x=x, xdot=J @ v, J=J, Jdot_v=Jdot_v, Xi=Xi, Gamma=Gamma,
+            null_projector=null_projector, tau_g=tau_g, q=q.copy(), v=v.copy(),
+        )
+
+
+class TaskSpaceModel(LeafSystem):
+    """Computes the `TaskState` of the controller's model from the measured joint state.
+
+    Input  `plant_state`: [q; v] of the arm (2n).
+    Output `task_state`: a `TaskState` (abstract), cached: it depends on `plant_state` only.
+    """
+
+    def __init__(self, plant: MultibodyPlant, task: TaskSelection):
+        super().__init__()
+        self._kin = TaskKinematics(plant, task)
+        n = plant.num_positions() + plant.num_velocities()
+        self._state_port = self.DeclareVectorInputPort("plant_state", n)
+        model = TaskState.zeros(task.dim, plant.num_velocities())
+        self.DeclareAbstractOutputPort(
+            "task_state",
+            lambda: AbstractValue.Make(model),
+            self._calc,
+            prerequisites_of_calc={self._state_port.ticket()},
+        )
+
+    @property
+    def kinematics(self) -> TaskKinematics:
+        return self._kin
+
+    def _calc(self, context: Context, output) -> None:
+        output.set_value(self._kin.evaluate(self._state_port.Eval(context)))
