@@ -218,12 +218,23 @@ def simulate(
     wall = time.perf_counter() - start
     logs = collect_logs(built, context)
     summary = summarize(scenario, built.controller_name, logs, duration)
+    summary.update(assumption1(scenario, built, logs))
     summary.update(
         steps=int(simulator.get_num_steps_taken()),
         derivative_evaluations=int(simulator.get_integrator().get_num_derivative_evaluations()),
         wall_s=round(wall, 3),
     )
     return SimulationResult(logs, summary)
+
+
+def assumption1(scenario: Scenario, built: BuiltDiagram, logs: dict[str, np.ndarray]) -> dict:
+    """max_t |Psi_i(t)| along the run against rho (Assumption 1, eq 6)."""
+    from .uncertainty import lumped_uncertainty
+
+    _, psi = lumped_uncertainty(built, logs)
+    peak = [float(v) for v in np.max(np.abs(psi), axis=1)] if psi.size else []
+    rho = float(scenario.gains.switching.rho)
+    return {"max_abs_psi": peak, "rho": rho, "assumption1_holds": bool(peak and max(peak) <= rho)}
 
 
 def summarize(scenario: Scenario, controller: str, logs: dict[str, np.ndarray], duration: float) -> dict:
