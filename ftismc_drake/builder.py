@@ -27,6 +27,10 @@ from .trajectory import DesiredTrajectory
 # contract of `controllers.build_controller`; a registered name is the usual way to get one.
 ControllerFactory = Callable[[Gains, MultibodyPlant, TaskSelection, Execution, np.ndarray], Diagram]
 
+# Called with (builder, plant, scene_graph) just before Build, to add systems that only watch
+# the loop (a Meshcat visualizer, extra loggers) without changing it.
+BeforeBuild = Callable[[DiagramBuilder, MultibodyPlant, SceneGraph], None]
+
 
 @dataclass
 class BuiltDiagram:
@@ -63,6 +67,7 @@ def build_diagram(
     controller: str | ControllerFactory,
     *,
     builder: DiagramBuilder | None = None,
+    before_build: BeforeBuild | None = None,
 ) -> BuiltDiagram:
     """The full closed loop: trajectory -> admittance -> controller -> arm, with the human push,
     the lumped disturbance and loggers for every signal. `controller` is a registered name
@@ -158,6 +163,8 @@ def build_diagram(
     for key, port in sources.items():
         loggers[key] = LogVectorOutput(port, builder, period)
         loggers[key].set_name(f"log_{key}")
+    if before_build is not None:
+        before_build(builder, plant, scene_graph)
     diagram = builder.Build()
     diagram.set_name(f"ftismc_{scenario.name}_{name}")
     return BuiltDiagram(diagram, plant, scene_graph, model_plant, ctrl, name, task, kin, loggers, systems)
@@ -203,9 +210,10 @@ def simulate(
     controller: str | ControllerFactory,
     *,
     duration: float | None = None,
+    before_build: BeforeBuild | None = None,
 ) -> SimulationResult:
     """Builds and runs the scenario with Drake's Simulator; returns logs and scores."""
-    built = build_diagram(scenario, controller)
+    built = build_diagram(scenario, controller, before_build=before_build)
     duration = scenario.duration if duration is None else float(duration)
     simulator = Simulator(built.diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
