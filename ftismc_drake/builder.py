@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -62,6 +63,15 @@ def execution_of(scenario: Scenario) -> Execution:
     return Execution(scenario.control.mode, 1.0 / scenario.control.rate_hz)
 
 
+def effective_gains(scenario: Scenario) -> Gains:
+    """The scenario's gains with the switching function that the execution mode simulates."""
+    kind = scenario.control.switching_kind(scenario.gains.switching.kind)
+    if kind == scenario.gains.switching.kind:
+        return scenario.gains
+    switching = dataclasses.replace(scenario.gains.switching, kind=kind)
+    return dataclasses.replace(scenario.gains, switching=switching)
+
+
 def build_diagram(
     scenario: Scenario,
     controller: str | ControllerFactory,
@@ -102,11 +112,12 @@ def build_diagram(
     execution = execution_of(scenario)
     q_posture = np.asarray(scenario.gains.posture.q_posture or a.q0, dtype=float)
 
+    gains = effective_gains(scenario)
     if isinstance(controller, str):
         name = controller
-        ctrl = make_controller(name, scenario.gains, model_plant, task, execution, q_posture)
+        ctrl = make_controller(name, gains, model_plant, task, execution, q_posture)
     else:
-        ctrl = controller(scenario.gains, model_plant, task, execution, q_posture)
+        ctrl = controller(gains, model_plant, task, execution, q_posture)
         name = ctrl.get_name()
     builder.AddNamedSystem("controller", ctrl)
 
@@ -252,6 +263,7 @@ def summarize(scenario: Scenario, controller: str, logs: dict[str, np.ndarray], 
     h = scenario.human
     pushes = any(a != 0.0 for a in h.amplitudes)
     summary = {"controller": controller, "scenario": scenario.name, "mode": scenario.control.mode,
+               "switching": scenario.control.switching_kind(scenario.gains.switching.kind),
                "duration": duration}
     summary.update(
         tracking_summary(

@@ -127,10 +127,22 @@ class ControlConfig:
         real controller computer applies it) or "continuous" (integral states integrated by the
         error-controlled integrator).
     rate_hz: controller sample rate in discrete mode, Hz.
+    continuous_switching: what gains.switching.kind "sign" becomes in continuous mode:
+        "saturation" (boundary layer of width gains.switching.phi) or "sign". An
+        error-controlled integrator cannot step across a discontinuity that the sliding variable
+        crosses continuously, so "sign" in continuous mode shrinks the step to the integrator's
+        floor and a 30 s run takes hours; discrete mode simulates sign faithfully.
     """
 
     mode: str = "discrete"
     rate_hz: float = 1000.0
+    continuous_switching: str = "saturation"
+
+    def switching_kind(self, configured: str) -> str:
+        """The switching function actually simulated for a configured gains.switching.kind."""
+        if self.mode == "continuous" and configured == "sign":
+            return self.continuous_switching
+        return configured
 
 
 @dataclass
@@ -211,6 +223,7 @@ class Scenario:
             require_positive(f"admittance.{name}", value)
         require_length("disturbance.joints", self.disturbance.joints, 2)
         require_choice("control.mode", self.control.mode, MODES)
+        require_choice("control.continuous_switching", self.control.continuous_switching, ("saturation", "sign"))
         require_positive("control.rate_hz", self.control.rate_hz)
         require_positive("metrics.settling_band", self.metrics.settling_band)
         require_nonnegative("metrics.rmse_after", self.metrics.rmse_after)

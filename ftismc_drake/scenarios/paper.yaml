@@ -79,6 +79,7 @@ gains:
 control:
   mode: discrete                                  # choice: sampled at 1 kHz with zero-order hold
   rate_hz: 1000.0
+  continuous_switching: saturation                # choice: sign is intractable for error control
 metrics:
   settling_band: 1.0e-3                           # m (issue: 1 mm band)
   rmse_after: 1.0                                 # s
