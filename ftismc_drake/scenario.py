@@ -9,15 +9,17 @@ import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
-from pydrake.systems.analysis import SimulatorConfig
+from pydrake.common.yaml import yaml_dump_typed
+from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from .controllers import Gains
 from .controllers.base import MODES
 from .task_space import AXIS_INDEX
 from .validation import (
     ConfigError,
+    load_typed_yaml,
     require_choice,
+    require_finite,
     require_length,
     require_nonnegative,
     require_positive,
@@ -159,6 +161,47 @@ class MetricsConfig:
     log_period: float = 1e-3
 
 
+TORQUE_LIMIT_ACTIONS = ("saturate", "fail")
+
+
+@dataclass
+class SafetyConfig:
+    """Checks before and while simulating (ftismc_drake/preflight.py, monitor.py;
+    docs/robustness.md).
+
+    preflight: check before simulating that the reference path x_r = x_d + xi (the desired
+        path plus the admittance offset the scripted push causes) is reachable, inside the
+        workspace margin and away from singular configurations, and that q0 is not singular.
+    workspace_margin: every reference point must lie at least this far inside the arm's reach
+        (distance from the first joint, on the task axes), m.
+    singularity_margin: least allowed smallest singular value of the task Jacobian, at q0 and
+        at the inverse-kinematics solution of every checked reference point, m/rad.
+    check_period: time between checked reference points, s.
+    monitor: watch the run (Simulator.set_monitor): stop it on NaN/Inf in any state or torque,
+        a near-singular Jacobian, or (with torque_limit_action "fail") a torque beyond the limit.
+    monitor_singularity_margin: the run stops when the smallest singular value of the arm's task
+        Jacobian falls below this, m/rad.
+    torque_limit_action: with arm.torque_limit set, "saturate" (the actuators clip the commanded
+        torque; the summary reports the fraction of time each joint saturated) or "fail" (the
+        run stops the first time a commanded torque exceeds its limit).
+    """
+
+    preflight: bool = True
+    workspace_margin: float = 0.02
+    singularity_margin: float = 0.03
+    check_period: float = 0.02
+    monitor: bool = True
+    monitor_singularity_margin: float = 0.005
+    torque_limit_action: str = "saturate"
+
+    def validate(self, prefix: str) -> None:
+        require_nonnegative(f"{prefix}.workspace_margin", self.workspace_margin)
+        require_nonnegative(f"{prefix}.singularity_margin", self.singularity_margin)
+        require_positive(f"{prefix}.check_period", self.check_period)
+        require_nonnegative(f"{prefix}.monitor_singularity_margin", self.monitor_singularity_margin)
+        require_choice(f"{prefix}.torque_limit_action", self.torque_limit_action, TORQUE_LIMIT_ACTIONS)
+
+
 @dataclass
 class Scenario:
     """One study: arm, signals, controller gains, execution, simulator and scoring."""
@@ -174,6 +217,7 @@ class Scenario:
     gains: Gains = field(default_factory=Gains)
     control: ControlConfig = field(default_factory=ControlConfig)
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
     simulator: SimulatorConfig = field(
         default_factory=lambda: SimulatorConfig(
             integration_scheme="runge_kutta3", max_step_size=0.01, accuracy=1e-6,
@@ -230,6 +274,12 @@ class Scenario:
         require_positive("metrics.log_period", self.metrics.log_period)
         require_positive("simulator.accuracy", self.simulator.accuracy)
         require_positive("simulator.max_step_size", self.simulator.max_step_size)
+        require_choice("simulator.integration_scheme", self.simulator.integration_scheme, GetIntegrationSchemes())
+        require_finite("arm.q0", a.q0)
+        require_finite("arm.v0", a.v0)
+        require_finite("human.amplitudes", h.amplitudes)
+        require_finite("disturbance.scale", self.disturbance.scale)
+        self.safety.validate("safety")
         self.gains.validate("gains")
 
 
@@ -239,11 +289,17 @@ def load_scenario(path: str | Path | None = None, *, overrides: str | None = Non
     if not path.is_file() and (SCENARIOS_DIR / path.name).is_file() and not path.parent.name:
         path = SCENARIOS_DIR / path.name
     if not path.is_file():
-        raise FileNotFoundError(f"scenario file not found: {path}")
-    scenario = yaml_load_typed(schema=Scenario, filename=str(path))
+        shipped = ", ".join(sorted(p.name for p in SCENARIOS_DIR.glob("*.yaml")))
+        raise FileNotFoundError(f"scenario file not found: {path} (shipped scenarios: {shipped})")
+    scenario = load_typed_yaml(Scenario, filename=str(path), source=str(path))
     if overrides:
-        scenario = yaml_load_typed(schema=Scenario, data=overrides, defaults=scenario)
+        scenario = apply_overrides(scenario, overrides)
     return scenario
+
+
+def apply_overrides(scenario: Scenario, text: str, source: str = "--set") -> Scenario:
+    """`scenario` with the fields given in the YAML `text` replaced; errors name the key."""
+    return load_typed_yaml(Scenario, data=text, defaults=scenario, source=f"{source} {text!r}")
 
 
 def dump_scenario(scenario: Scenario) -> str:

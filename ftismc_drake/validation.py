@@ -65,3 +65,85 @@ def require_choice(field: str, value: str, choices: Iterable[str]) -> None:
 def require_length(field: str, value, length: int) -> None:
     if len(value) != length:
         raise ConfigError(field, f"must have {length} entries, got {len(value)}")
+
+
+def load_typed_yaml(schema, *, filename=None, data: str | None = None, defaults=None, source: str = ""):
+    """`yaml_load_typed` with every failure turned into one ConfigError that names the key.
+
+    Drake's loader reports unknown keys and wrong types without saying where they are
+    ("The fields ['duraton'] were unknown to the schema", "could not convert string to float");
+    this walks the raw YAML against the schema to find the dotted key, and names `source`
+    (the file, or e.g. "--set") so a hand-edited file can be fixed from the message alone.
+    """
+    from pydrake.common.yaml import yaml_load, yaml_load_typed
+
+    where = f" (in {source or filename or 'YAML'})"
+    try:
+        return yaml_load_typed(schema=schema, data=data, filename=filename, defaults=defaults)
+    except Exception as err:  # Drake's loader raises RuntimeError, ValueError, TypeError, AssertionError, YAMLError
+        try:
+            raw = yaml_load(data=data, filename=filename)
+        except Exception as parse_err:
+            mark = getattr(parse_err, "problem_mark", None)
+            at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+            problem = getattr(parse_err, "problem", None) or str(parse_err).splitlines()[0]
+            raise ConfigError(source or str(filename), f"not valid YAML{at}: {problem}") from err
+        found = _locate_yaml_error(schema, raw, "")
+        if found is None:
+            raise ConfigError(source or str(filename), str(err).strip().splitlines()[0]) from err
+        key, message = found
+        raise ConfigError(key or "<top level>", message + where) from err
+
+
+def _schema_fields(schema) -> dict | None:
+    """{field name: type} of a dataclass or of a pybind struct bound with __fields__; else None."""
+    import dataclasses
+    import typing
+
+    if dataclasses.is_dataclass(schema):
+        hints = typing.get_type_hints(schema)
+        return {f.name: hints[f.name] for f in dataclasses.fields(schema)}
+    fields = getattr(schema, "__fields__", None)
+    if fields is not None and not isinstance(fields, dict):
+        return {f.name: f.type for f in fields}
+    return None
+
+
+def _describe_type(hint) -> str:
+    import typing
+
+    names = {float: "a number", int: "an integer", bool: "true or false", str: "a string"}
+    if typing.get_origin(hint) in (list, tuple):
+        (item, *_) = typing.get_args(hint) or (None,)
+        return f"a list of {names.get(item, 'values').removeprefix('a ').removeprefix('an ')}s"
+    return names.get(hint, getattr(hint, "__name__", str(hint)))
+
+
+def _locate_yaml_error(schema, raw, path: str) -> tuple[str, str] | None:
+    """(dotted key, plain message) of the first entry of `raw` that `schema` cannot load."""
+    import difflib
+
+    from pydrake.common.yaml import yaml_dump, yaml_load_typed
+
+    fields = _schema_fields(schema)
+    if not isinstance(raw, dict):
+        return path, f"must be a mapping of fields ({', '.join(fields or ())}), got {raw!r}"
+    for key, value in raw.items():
+        dotted = f"{path}.{key}" if path else str(key)
+        if key not in fields:
+            close = difflib.get_close_matches(str(key), list(fields), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            return dotted, f"unknown key{hint}; valid keys here: {', '.join(fields)}"
+        sub = _schema_fields(fields[key])
+        if sub is not None and isinstance(value, dict):
+            found = _locate_yaml_error(fields[key], value, dotted)
+            if found is not None:
+                return found
+            continue
+        try:
+            yaml_load_typed(schema=schema, data=yaml_dump({key: value}))
+        except Exception:
+            expected = "a mapping of fields" if sub is not None else _describe_type(fields[key])
+            got = "nothing" if value is None else repr(value)
+            return dotted, f"expected {expected}, got {got}"
+    return None
