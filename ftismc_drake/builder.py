@@ -10,6 +10,7 @@ from typing import Callable
 import numpy as np
 from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.tree import FrameIndex
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, Saturation, VectorLogSink
@@ -23,6 +24,9 @@ from .human_force import HumanForce
 from .scenario import Scenario
 from .task_space import TaskKinematics, TaskSelection
 from .trajectory import DesiredTrajectory
+from . import preflight
+from .monitor import RUN_FAILURES, RunMonitor
+from .validation import ConfigError
 
 # A controller factory takes what a controller needs and returns a diagram with the port
 # contract of `controllers.build_controller`; a registered name is the usual way to get one.
@@ -98,9 +102,16 @@ def build_diagram(
     n = plant.num_velocities()
     q0 = np.asarray(a.q0, dtype=float)
     if q0.size != plant.num_positions():
-        from .validation import ConfigError
-
         raise ConfigError("arm.q0", f"must have {plant.num_positions()} entries for {a.model}, got {q0.size}")
+    if a.v0 and len(a.v0) != n:
+        raise ConfigError("arm.v0", f"must have {n} entries for {a.model} (or none), got {len(a.v0)}")
+    if not plant.HasFrameNamed(a.ee_frame):
+        frames = sorted({plant.get_frame(FrameIndex(i)).name() for i in range(plant.num_frames())} - {"world"})
+        raise ConfigError("arm.ee_frame", f"no frame {a.ee_frame!r} in {a.model}; its frames: {', '.join(frames)}")
+    if mm.joint_friction and len(mm.joint_friction) != n:
+        raise ConfigError("mismatch.joint_friction", f"must have {n} entries for {a.model} (or none), got {len(mm.joint_friction)}")
+    if scenario.disturbance.enabled and not all(0 <= j < n for j in scenario.disturbance.joints):
+        raise ConfigError("disturbance.joints", f"must be joint indices 0..{n - 1} of {a.model}, got {scenario.disturbance.joints}")
 
     model_plant = make_model_plant(
         a.model,
@@ -142,6 +153,8 @@ def build_diagram(
 
     tau_port = ctrl.GetOutputPort("generalized_force")
     if a.torque_limit:
+        if len(a.torque_limit) != n:
+            raise ConfigError("arm.torque_limit", f"must have {n} entries for {a.model} (or none), got {len(a.torque_limit)}")
         limit = np.asarray(a.torque_limit, dtype=float)
         sat = builder.AddNamedSystem("torque_limit", Saturation(-limit, limit))
         builder.Connect(tau_port, sat.get_input_port())
@@ -167,6 +180,8 @@ def build_diagram(
         "u": ctrl.GetOutputPort("task_force"),
         "tau": tau_port,
     }
+    if a.torque_limit:  # the commanded torque, before the actuators clip it
+        sources["tau_cmd"] = ctrl.GetOutputPort("generalized_force")
     if ctrl.HasOutputPort("sliding_variable"):
         sources["sigma"] = ctrl.GetOutputPort("sliding_variable")
         sources["u0"] = ctrl.GetOutputPort("nominal_task_force")
@@ -231,19 +246,59 @@ def simulate(
     context = simulator.get_mutable_context()
     plant_context = built.plant.GetMyMutableContextFromRoot(context)
     built.plant.SetPositionsAndVelocities(plant_context, initial_state(scenario, built.plant.num_velocities()))
+    safety = scenario.safety
+    report = preflight.check(scenario, built.kinematics) if safety.preflight else None
+    run_monitor = RunMonitor(scenario, built)
+    if safety.monitor:
+        simulator.set_monitor(run_monitor)
+    failure = None
     start = time.perf_counter()
-    simulator.Initialize()
-    simulator.AdvanceTo(duration)
+    try:
+        simulator.Initialize()
+        simulator.AdvanceTo(duration)
+    except RUN_FAILURES as err:  # the logs up to here are kept; the summary says what happened
+        failure = run_monitor.describe(context, err)
     wall = time.perf_counter() - start
     logs = collect_logs(built, context)
-    summary = summarize(scenario, built.controller_name, logs, duration)
-    summary.update(assumption1(scenario, built, logs))
+    scored = finite_prefix(logs) if failure else logs
+    summary = summarize(scenario, built.controller_name, scored, duration)
+    summary.update(assumption1(scenario, built, scored))
+    summary.update(torque_saturation(scenario, logs))
     summary.update(
         steps=int(simulator.get_num_steps_taken()),
         derivative_evaluations=int(simulator.get_integrator().get_num_derivative_evaluations()),
         wall_s=round(wall, 3),
+        status="failed" if failure else "ok",
+        simulated_s=float(context.get_time()),
+        preflight=report.as_dict() if report else None,
     )
+    if failure:
+        summary["failure"] = failure
     return SimulationResult(logs, summary)
+
+
+def finite_prefix(logs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The logged samples before the first one in which any signal is NaN or Inf (a failed run
+    is scored over these)."""
+    t = logs["t"]
+    good = np.ones(t.size, dtype=bool)
+    for key, value in logs.items():
+        if key != "t" and value.ndim == 2 and value.shape[1] == t.size:
+            good &= np.all(np.isfinite(value), axis=0)
+    end = int(np.argmin(good)) if not np.all(good) else t.size
+    return {key: (value[..., :end] if value.shape[-1] == t.size else value) for key, value in logs.items()}
+
+
+def torque_saturation(scenario: Scenario, logs: dict[str, np.ndarray]) -> dict:
+    """Whether and how long each joint's commanded torque exceeded arm.torque_limit."""
+    from .metrics import saturated_fraction
+
+    limit = scenario.arm.torque_limit
+    if not limit:
+        return {"torque_limit": None}
+    fraction = saturated_fraction(logs["tau_cmd"], limit)
+    return {"torque_limit": [float(v) for v in limit], "torque_limit_action": scenario.safety.torque_limit_action,
+            "saturated_fraction": fraction, "torque_saturated": any(f > 0 for f in fraction)}
 
 
 def assumption1(scenario: Scenario, built: BuiltDiagram, logs: dict[str, np.ndarray]) -> dict:

@@ -1,4 +1,9 @@
-"""The `ftismc` command line: one subcommand per module in ftismc_drake/commands."""
+"""The `ftismc` command line: one subcommand per module in ftismc_drake/commands.
+
+Exit status: 0 done; 1 a simulation failed (its partial log.npz and a summary.json with
+"status": "failed" are written); 2 bad input (one line on stderr naming the field; --debug
+shows the traceback); 130 interrupted.
+"""
 
 from __future__ import annotations
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import os
 import tempfile
 from pathlib import Path
@@ -33,9 +34,50 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
     return atomic_write_bytes(path, text.encode("utf-8"))
 
 
+# Summary fields that measure the machine rather than the result (see `write_summary`).
+VOLATILE_SUMMARY_KEYS = ("wall_s",)
+
+
+def _plain(obj):
+    """obj with NumPy values made Python ones and NaN/Inf made None, so the JSON is valid."""
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple, np.ndarray)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def json_text(obj) -> str:
+    """Deterministic, standard JSON: sorted keys, fixed indent, trailing newline, NaN as null."""
+    return json.dumps(_plain(obj), indent=2, sort_keys=True, allow_nan=False) + "\n"
+
+
 def write_json(path: str | Path, obj) -> Path:
-    """Deterministic JSON (sorted keys, fixed indent, trailing newline), written atomically."""
-    return atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=True) + "\n")
+    """`json_text(obj)`, written atomically."""
+    return atomic_write_text(path, json_text(obj))
+
+
+def write_summary(path: str | Path, summary: dict, volatile: tuple[str, ...] = VOLATILE_SUMMARY_KEYS) -> Path:
+    """`write_json`, except that a file already holding the same summary in every field but the
+    `volatile` ones is left as it is.
+
+    So a rerun of a deterministic run leaves summary.json byte-identical, and its wall_s stays
+    the wall time of the run that first produced these results (docs/robustness.md).
+    """
+    path = Path(path)
+    new = json.loads(json_text(summary))
+    try:
+        old = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        old = None
+    if isinstance(old, dict) and set(old) == set(new):
+        if all(old[k] == new[k] for k in new if k not in volatile):
+            return path
+    return write_json(path, summary)
 
 
 def write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> Path:

@@ -9,20 +9,31 @@ import numpy as np
 
 
 def rmse(e: np.ndarray) -> np.ndarray:
-    """Root-mean-square of each row of e (axes x samples) over uniformly spaced samples."""
+    """Root-mean-square of each row of e (axes x samples) over uniformly spaced samples; NaN
+    for a window with no samples (a run that ended before it)."""
+    if e.shape[1] == 0:
+        return np.full(e.shape[0], np.nan)
     return np.sqrt(np.mean(np.square(e), axis=1))
 
 
 def rmse_after(t: np.ndarray, e: np.ndarray, t0: float) -> np.ndarray:
-    """RMSE per axis over the samples with t >= t0."""
-    return rmse(e[:, t >= t0])
+    """RMSE per axis over the samples with t >= t0 (NaN when the run ends before t0)."""
+    window = e[:, t >= t0]
+    return rmse(window) if window.shape[1] else np.full(e.shape[0], np.nan)
+
+
+def _floats(values: np.ndarray) -> list[float | None]:
+    """JSON-ready list; NaN (no samples) becomes None."""
+    return [None if np.isnan(v) else float(v) for v in values]
 
 
 def settling_time(t: np.ndarray, e: np.ndarray, band: float, t_end: float | None = None) -> float | None:
     """First time after which max_i |e_i| stays <= band until t_end (default: the last sample).
 
-    Returns None when the error is still outside the band at t_end.
+    Returns None when the error is still outside the band at t_end (or there are no samples).
     """
+    if t.size == 0:
+        return None
     mask = t <= (t[-1] if t_end is None else t_end)
     tt, err = t[mask], np.max(np.abs(e[:, mask]), axis=0)
     outside = np.nonzero(err > band)[0]
@@ -35,8 +46,19 @@ def settling_time(t: np.ndarray, e: np.ndarray, band: float, t_end: float | None
 
 
 def peak_abs(values: np.ndarray) -> list[float]:
-    """max |value| per row (e.g. per joint torque)."""
+    """max |value| per row (e.g. per joint torque); NaN per row when there are no samples."""
+    if values.shape[1] == 0:
+        return [float("nan")] * values.shape[0]
     return [float(v) for v in np.max(np.abs(values), axis=1)]
+
+
+def saturated_fraction(commanded: np.ndarray, limit) -> list[float]:
+    """Per joint, the fraction of the samples of `commanded` (joints x samples) beyond +-limit:
+    the share of the run that actuators limited to `limit` spend saturated."""
+    if commanded.shape[1] == 0:
+        return [0.0] * commanded.shape[0]
+    over = np.abs(commanded) > np.asarray(limit, dtype=float)[:, None]
+    return [float(v) for v in np.mean(over, axis=1)]
 
 
 def tracking_summary(t: np.ndarray, e: np.ndarray, tau: np.ndarray, *, band: float,
@@ -47,10 +69,10 @@ def tracking_summary(t: np.ndarray, e: np.ndarray, tau: np.ndarray, *, band: flo
     settling_time: into `band`, before `settle_until` (the human push); max_abs_tau: per joint.
     """
     return {
-        "rmse": [float(v) for v in rmse(e)],
-        "rmse_after_1s": [float(v) for v in rmse_after(t, e, 1.0)],
+        "rmse": _floats(rmse(e)),
+        "rmse_after_1s": _floats(rmse_after(t, e, 1.0)),
         "rmse_window_start": float(window_start),
-        "rmse_windowed": [float(v) for v in rmse_after(t, e, window_start)],
+        "rmse_windowed": _floats(rmse_after(t, e, window_start)),
         "settling_band": float(band),
         "settling_time": settling_time(t, e, band, settle_until),
         "max_abs_tau": peak_abs(tau),

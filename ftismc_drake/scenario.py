@@ -181,6 +181,8 @@ class SafetyConfig:
         a near-singular Jacobian, or (with torque_limit_action "fail") a torque beyond the limit.
     monitor_singularity_margin: the run stops when the smallest singular value of the arm's task
         Jacobian falls below this, m/rad.
+    monitor_period: simulated time between two checks of the Jacobian and of the torque for
+        NaN/Inf, s (the states are checked for NaN/Inf after every step).
     torque_limit_action: with arm.torque_limit set, "saturate" (the actuators clip the commanded
         torque; the summary reports the fraction of time each joint saturated) or "fail" (the
         run stops the first time a commanded torque exceeds its limit).
@@ -189,9 +191,10 @@ class SafetyConfig:
     preflight: bool = True
     workspace_margin: float = 0.02
     singularity_margin: float = 0.03
-    check_period: float = 0.02
+    check_period: float = 0.05
     monitor: bool = True
     monitor_singularity_margin: float = 0.005
+    monitor_period: float = 0.01
     torque_limit_action: str = "saturate"
 
     def validate(self, prefix: str) -> None:
@@ -199,6 +202,7 @@ class SafetyConfig:
         require_nonnegative(f"{prefix}.singularity_margin", self.singularity_margin)
         require_positive(f"{prefix}.check_period", self.check_period)
         require_nonnegative(f"{prefix}.monitor_singularity_margin", self.monitor_singularity_margin)
+        require_positive(f"{prefix}.monitor_period", self.monitor_period)
         require_choice(f"{prefix}.torque_limit_action", self.torque_limit_action, TORQUE_LIMIT_ACTIONS)
 
 

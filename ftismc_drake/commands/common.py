@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ..controllers import CONTROLLER_NAMES
-from ..scenario import Scenario, load_scenario
+from ..scenario import Scenario, apply_overrides, load_scenario
 
 
 def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
@@ -32,9 +32,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
 
 
 def _apply(scenario: Scenario, text: str) -> Scenario:
-    from pydrake.common.yaml import yaml_load_typed
-
-    return yaml_load_typed(schema=Scenario, data=text, defaults=scenario)
+    return apply_overrides(scenario, text)
 
 
 def check_controller(name: str) -> str:

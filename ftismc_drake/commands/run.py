@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from ..builder import simulate
-from ..io import write_json, write_npz
+from ..io import write_json, write_npz, write_summary
 from ..plotting import save_run_figures
 from .common import add_scenario_arguments, check_controller, scenario_from_args
 
@@ -25,8 +26,16 @@ def main(args: argparse.Namespace) -> int:
     result = simulate(scenario, name)
     write_npz(out / "log.npz", result.logs)
     save_run_figures(result.logs, out, title=f"{name} on {scenario.name}")
-    write_json(out / "summary.json", result.summary)
+    # summary.json last: its presence marks a complete output folder. A rerun with the same
+    # results leaves it byte-identical; this run's own wall time goes to timing.json.
+    write_summary(out / "summary.json", result.summary)
+    write_json(out / "timing.json", {"wall_s": result.summary["wall_s"]})
     s = result.summary
+    if s["status"] != "ok":
+        # Exit status 1: the input was valid but the run failed; 2 is kept for bad input.
+        print(f"ftismc: run failed: {s['failure']} (logs up to t = {s['simulated_s']:.6g} s written to {out})",
+              file=sys.stderr)
+        return 1
     rmse = ", ".join(f"{v:.3e}" for v in s["rmse"])
     print(f"{name}: rmse [{rmse}] m, settling {s['settling_time']} s, wall {s['wall_s']} s -> {out}")
     return 0
