@@ -84,6 +84,15 @@ metrics:
   settling_band: 1.0e-3                           # m (issue: 1 mm band)
   rmse_after: 1.0                                 # s
   log_period: 1.0e-3                              # s
+safety:                                           # choices; docs/robustness.md
+  preflight: true                                 # check the reference path before simulating
+  workspace_margin: 0.02                          # m inside the reach (0.6 m here)
+  singularity_margin: 0.03                        # m/rad, least sigma_min(J) along the path (0.092 here)
+  check_period: 0.05                              # s between checked path points
+  monitor: true                                   # stop on NaN/Inf, near-singular J, torque limit
+  monitor_singularity_margin: 0.005               # m/rad
+  monitor_period: 0.01                            # s between Jacobian and torque checks
+  torque_limit_action: saturate                   # with arm.torque_limit: saturate or fail
 simulator:
   integration_scheme: runge_kutta3
   max_step_size: 0.01
