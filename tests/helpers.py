@@ -1,0 +1,27 @@
+"""Shared test helpers: running a built diagram and recomputing quantities from its logs."""
+
+import numpy as np
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+
+from ftismc_drake.builder import build_diagram, collect_logs, initial_state
+
+
+def run_built(scenario, controller, duration):
+    """Builds and simulates; returns (built, simulator, logs)."""
+    built = build_diagram(scenario, controller)
+    sim = Simulator(built.diagram)
+    ApplySimulatorConfig(scenario.simulator, sim)
+    ctx = sim.get_mutable_context()
+    built.plant.SetPositionsAndVelocities(
+        built.plant.GetMyMutableContextFromRoot(ctx), initial_state(scenario, built.plant.num_velocities())
+    )
+    sim.Initialize()
+    sim.AdvanceTo(duration)
+    return built, sim, collect_logs(built, ctx)
+
+
+def task_errors(built, logs):
+    """e = x - x_r and edot = J v - xdot_r at every logged sample (true arm)."""
+    kin = built.kinematics
+    xdot = np.column_stack([kin.evaluate(np.concatenate([q, v])).xdot for q, v in zip(logs["q"].T, logs["v"].T)])
+    return logs["x"] - logs["x_r"], xdot - logs["xdot_r"]
