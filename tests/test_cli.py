@@ -1,0 +1,46 @@
+"""`ftismc run` writes the three outputs with the documented summary fields."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from ftismc_drake.cli import main
+
+REQUIRED = {"controller", "duration", "rmse", "rmse_after_1s", "settling_time", "max_abs_tau",
+            "steps", "derivative_evaluations", "wall_s"}
+
+
+@pytest.mark.parametrize("name", ["pid", "ctc"])
+def test_run_writes_log_summary_and_figure(tmp_path, name):
+    out = tmp_path / name
+    assert main(["run", "--controller", name, "--duration", "2.0", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert REQUIRED <= set(summary)
+    assert summary["controller"] == name and summary["duration"] == 2.0
+    assert len(summary["rmse"]) == 2 and summary["steps"] > 0
+    log = np.load(out / "log.npz")
+    for key in ("t", "q", "v", "x", "x_r", "x_d", "f_e", "u", "tau"):
+        assert key in log.files
+    assert log["t"][-1] == pytest.approx(2.0)
+    e = log["x"] - log["x_r"]
+    late = np.max(np.abs(e[:, log["t"] > 1.5]))
+    if name == "ctc":
+        assert late < 0.5 * np.max(np.abs(e[:, 0]))  # converging from the 0.14 m start
+    else:
+        # The paper's model-free PID sags under gravity and the friction term (Table 1: its RMSE
+        # is 0.12 m); its error stays bounded and the integral removes it only over ~kp/ki = 30 s.
+        assert np.all(np.isfinite(e)) and late < 0.3
+    assert (out / "tracking.png").stat().st_size > 10_000
+
+
+def test_console_script_runs(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "ftismc_drake.cli", "run", "--controller", "ftismc_bsp",
+         "--duration", "0.5", "--out", str(tmp_path)],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "ftismc_bsp" in proc.stdout and (tmp_path / "summary.json").exists()
