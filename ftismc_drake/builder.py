@@ -247,7 +247,7 @@ def simulate(
     plant_context = built.plant.GetMyMutableContextFromRoot(context)
     built.plant.SetPositionsAndVelocities(plant_context, initial_state(scenario, built.plant.num_velocities()))
     safety = scenario.safety
-    report = preflight.check(scenario, built.kinematics) if safety.preflight else None
+    report = preflight.check(scenario, built.kinematics, duration) if safety.preflight else None
     run_monitor = RunMonitor(scenario, built)
     if safety.monitor:
         simulator.set_monitor(run_monitor)

@@ -29,8 +29,9 @@ from .validation import ConfigError
 
 # Points closer than this (m) to their inverse-kinematics solution count as reached.
 IK_TOLERANCE = 1e-6
-# Steps of the admittance solution per checked point (midpoint force: error O(h^2)).
-OFFSET_SUBSTEPS = 4
+# Steps of the admittance solution per checked point (midpoint force: error O(h^2), about 1e-6
+# of the static offset for the paper's 1 s ramps at the default check_period).
+OFFSET_SUBSTEPS = 8
 
 
 @dataclass(frozen=True)
@@ -237,8 +238,9 @@ class _PathChecker:
         return problem
 
 
-def check(scenario: Scenario, kin: TaskKinematics) -> PreflightReport:
-    """Runs every check on the simulated arm's kinematics; raises ConfigError on the first failure."""
+def check(scenario: Scenario, kin: TaskKinematics, duration: float | None = None) -> PreflightReport:
+    """Runs every check on the simulated arm's kinematics over [0, duration] (default: the
+    scenario's); raises ConfigError on the first failure."""
     s = scenario.safety
     q0 = np.asarray(scenario.arm.q0, dtype=float)
     sigma0 = smallest_singular_value(kin.jacobian(q0))
@@ -248,7 +250,8 @@ def check(scenario: Scenario, kin: TaskKinematics) -> PreflightReport:
             f"the initial configuration {_fmt(q0)} rad is singular or nearly so: the smallest singular value "
             f"of the task Jacobian is {sigma0:.3g} m/rad < safety.singularity_margin = {s.singularity_margin:g}",
         )
-    count = int(np.ceil(scenario.duration / s.check_period - 1e-9))
+    duration = scenario.duration if duration is None else float(duration)
+    count = int(np.ceil(duration / s.check_period - 1e-9))
     times = np.arange(count + 1) * s.check_period
     xi, peak = admittance_offset(scenario, times)
     x_d = desired_path(scenario, times)
@@ -293,10 +296,10 @@ def _blame(scenario: Scenario, checker: _PathChecker, x_d: np.ndarray, xi: np.nd
     return ConfigError(field, f"path point x_d = {_fmt(x_d)} m at t = {t:.2f} s {problem}")
 
 
-def check_scenario(scenario: Scenario) -> PreflightReport:
+def check_scenario(scenario: Scenario, duration: float | None = None) -> PreflightReport:
     """`check` on a plant built from the scenario's arm (for callers without a built diagram)."""
     from .arm import make_model_plant
     from .builder import task_selection
 
     plant = make_model_plant(scenario.arm.model)
-    return check(scenario, TaskKinematics(plant, task_selection(scenario, plant)))
+    return check(scenario, TaskKinematics(plant, task_selection(scenario, plant)), duration)
