@@ -17,13 +17,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--controller", required=True, help="controller name, e.g. ftismc_bsp")
     parser.add_argument("--duration", type=float, default=None, help="simulated time, s")
     parser.add_argument("--out", default=None, help="output folder (default: results/<controller>)")
+    parser.add_argument("--animate", default=None, metavar="FILE.html",
+                        help="also record the run with Meshcat into a standalone HTML page")
 
 
 def main(args: argparse.Namespace) -> int:
     name = check_controller(args.controller)
     scenario = scenario_from_args(args)
     out = Path(args.out or Path("results") / name)
-    result = simulate(scenario, name)
+    recorder = None
+    if args.animate:
+        from ..animation import MeshcatRecorder
+
+        recorder = MeshcatRecorder()
+    result = simulate(scenario, name, before_build=recorder.add if recorder else None)
+    if recorder:
+        recorder.write_html(args.animate, scenario, result.logs)
     write_npz(out / "log.npz", result.logs)
     save_run_figures(result.logs, out, title=f"{name} on {scenario.name}")
     # summary.json last: its presence marks a complete output folder. A rerun with the same
