@@ -261,9 +261,14 @@ def check(scenario: Scenario, kin: TaskKinematics, duration: float | None = None
     # The transient from x(0) to the path's start: the arm heads for x_r(0) roughly along the line.
     x0 = kin.position(q0)
     for w in np.linspace(0.0, 1.0, 11)[1:]:
-        problem = checker.advance((1 - w) * x0 + w * x_r[:, 0], 0.0)
+        point = (1 - w) * x0 + w * x_r[:, 0]
+        problem = checker.advance(point, 0.0)
         if problem:
-            raise _blame(scenario, checker, x_d[:, 0], xi[:, 0], 0.0, f"(approached from x(0) = {_fmt(x0)} m) {problem}")
+            end_problem, _, _ = checker.problem(x_r[:, 0], checker.q)
+            if end_problem or w == 1.0:
+                raise _blame(scenario, checker, x_d[:, 0], xi[:, 0], 0.0, end_problem or problem)
+            raise ConfigError("arm.q0", f"the way from the initial position x(0) = {_fmt(x0)} m to the start of "
+                              f"the path x_r(0) = {_fmt(x_r[:, 0])} m passes {_fmt(point)} m, which {problem}")
     for k, t in enumerate(times):
         problem = checker.advance(x_r[:, k], float(t))
         if problem:
