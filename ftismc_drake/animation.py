@@ -196,8 +196,10 @@ class Overlays:
             animation.SetTransform(frame, "/human_force/head", RigidTransform(flip, [0.0, 0.0, length + head]))
 
     def _aim_camera(self, meshcat: Meshcat) -> None:
-        """Looks at the paths and the arm base from the side of the task plane."""
-        points = np.hstack([self.desired, self.reference, self.ee_at, np.zeros((3, 1))])
+        """Looks at the paths, the arm, the arrow and the base from the side of the task plane."""
+        peak = float(np.max(np.linalg.norm(self.force_at, axis=0), initial=0.0))
+        tips = self.ee_at + (self.config.force_arrow_length / peak * self.force_at if peak > 0 else 0.0)
+        points = np.hstack([self.desired, self.reference, self.ee_at, tips, np.zeros((3, 1))])
         lo, hi = points.min(axis=1), points.max(axis=1)
         target = (lo + hi) / 2
         extent = max(float(np.max(hi - lo)), 0.2)

@@ -438,8 +438,7 @@ class SweepTable:
             rows = list(csv.DictReader(f))
         if rows and "run_id" not in rows[0]:
             raise ConfigError("--out", f"{self.path} exists and is not a sweep table (no run_id column)")
-        # Cells a row does not have are written empty; drop them so columns stay per-row.
-        return [{k: v for k, v in row.items() if v != "" and k is not None} for row in rows]
+        return [{k: v for k, v in row.items() if k is not None} for row in rows]
 
     def _read_journal(self) -> list[dict[str, str]]:
         if not self.journal.is_file():
