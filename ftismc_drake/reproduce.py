@@ -168,12 +168,12 @@ def ranking(summaries: dict[str, dict], metrics: Sequence[str] = RANKING_METRICS
 
     A row: claim, metric, axis (1-based), better, worse, their values, holds (ours) and
     paper_holds (the same pair in the paper's Table 1, whole-run RMSE only). Pairs with a
-    controller that was not run are left out.
+    controller that was not run, or without a finite value, are left out.
     """
     rows = []
     if not summaries:
         return rows
-    axes = range(len(next(iter(summaries.values()))["rmse"]))
+    axes = range(len(next(iter(summaries.values()))[metrics[0]]))
     for claim, pairs in RANKING_CLAIMS:
         for metric in metrics:
             for axis in axes:
@@ -181,6 +181,8 @@ def ranking(summaries: dict[str, dict], metrics: Sequence[str] = RANKING_METRICS
                     if better not in summaries or worse not in summaries:
                         continue
                     b, w = summaries[better][metric][axis], summaries[worse][metric][axis]
+                    if b is None or w is None or not np.isfinite([b, w]).all():
+                        continue  # an empty window or a failed run decides nothing
                     paper = None
                     if metric == "rmse":
                         paper = PAPER_TABLE1[better][axis] < PAPER_TABLE1[worse][axis]
