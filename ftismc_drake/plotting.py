@@ -38,6 +38,72 @@ def tracking_figure(logs: dict[str, np.ndarray], title: str = ""):
     return fig
 
 
+def inputs_figure(logs: dict[str, np.ndarray], title: str = ""):
+    """The task force u per task axis (eq 5's input; u0 dashed when an ISMC layer logs it) and
+    the joint torques tau the arm receives."""
+    t = logs["t"]
+    d, n = logs["u"].shape[0], logs["tau"].shape[0]
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
+    for i in range(d):
+        axes[0].plot(t, logs["u"][i], f"C{i}", lw=0.8, label=f"$u_{i + 1}$")
+        if "u0" in logs:
+            axes[0].plot(t, logs["u0"][i], f"C{i}--", lw=0.8, label=f"nominal $u_{{0,{i + 1}}}$")
+    axes[0].set_ylabel("task force $u$ [N]")
+    for j in range(n):
+        axes[1].plot(t, logs["tau"][j], f"C{j}", lw=0.8, label=f"$\\tau_{j + 1}$")
+    axes[1].set_ylabel("joint torque $\\tau$ [N m]")
+    axes[1].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8, ncol=2)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def human_figure(logs: dict[str, np.ndarray], title: str = ""):
+    """The human push f_e per task axis (eq 36) and the admittance's answer x_r - x_d (eq 10)."""
+    t = logs["t"]
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for i in range(logs["f_e"].shape[0]):
+        axes[0].plot(t, logs["f_e"][i], f"C{i}", lw=1.0, label=f"$f_{{e,{i + 1}}}$")
+        axes[1].plot(t, logs["x_r"][i] - logs["x_d"][i], f"C{i}", lw=1.0,
+                     label=f"$x_{{r,{i + 1}}} - x_{{d,{i + 1}}}$")
+    axes[0].set_ylabel("human force $f_e$ [N]")
+    axes[1].set_ylabel("admittance offset [m]")
+    axes[1].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def sliding_figure(logs: dict[str, np.ndarray], title: str = ""):
+    """|sigma_i|, the integral sliding variable per task axis (eq 14 / eq 25), on a log scale."""
+    t = logs["t"]
+    fig, ax = plt.subplots(figsize=(8, 3.8))
+    for i in range(logs["sigma"].shape[0]):
+        ax.semilogy(t, np.maximum(np.abs(logs["sigma"][i]), 1e-12), f"C{i}", lw=0.8,
+                    label=f"$|\\sigma_{i + 1}|$")
+    ax.set_ylabel("sliding variable $|\\sigma|$ [m/s]")
+    ax.set_xlabel("time [s]")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(loc="upper right", fontsize=8)
+    if title:
+        ax.set_title(title)
+    fig.tight_layout()
+    return fig
+
+
 def save_run_figures(logs: dict[str, np.ndarray], out_dir: str | Path, title: str = "") -> list[Path]:
-    """Writes tracking.png into out_dir; returns the paths written."""
-    return [save_figure(Path(out_dir) / "tracking.png", tracking_figure(logs, title))]
+    """Writes the standard figures of a run into out_dir: tracking.png, inputs.png,
+    human_force.png and (for controllers with an ISMC layer) sliding.png; returns their paths."""
+    out_dir = Path(out_dir)
+    figures = {"tracking": tracking_figure, "inputs": inputs_figure, "human_force": human_figure}
+    if "sigma" in logs:
+        figures["sliding"] = sliding_figure
+    return [save_figure(out_dir / f"{name}.png", draw(logs, title)) for name, draw in figures.items()]
