@@ -292,14 +292,15 @@ def test_write_summary_keeps_the_file_only_when_just_the_timing_differs(tmp_path
 
 
 def test_every_writer_in_the_package_goes_through_io():
-    """Files are written only by ftismc_drake.io (temporary name, then rename)."""
+    """Files are written only by ftismc_drake.io (temporary name, then rename). Appending to a
+    journal is allowed: an append cannot damage what is already in the file (docs/robustness.md)."""
     import re
     from pathlib import Path
 
     import ftismc_drake
 
     root = Path(list(ftismc_drake.__path__)[0])
-    pattern = re.compile(r"""open\([^)]*["'][wax]b?\+?["']|\.write_(text|bytes)\(|np\.save(z|z_compressed|txt)?\(|"""
+    pattern = re.compile(r"""open\([^)]*["'][wx]b?\+?["']|\.write_(text|bytes)\(|np\.save(z|z_compressed|txt)?\(|"""
                          r"""\.savefig\((?!buffer)|\.to_(csv|parquet|json)\((?!buffer|None|\))|json\.dump\(""")
     offenders = [f"{p.relative_to(root)}:{i}" for p in root.rglob("*.py") if p.name != "io.py"
                  for i, line in enumerate(p.read_text().splitlines(), 1) if pattern.search(line)]
