@@ -88,6 +88,8 @@ def load_typed_yaml(schema, *, filename=None, data: str | None = None, defaults=
             at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
             problem = getattr(parse_err, "problem", None) or str(parse_err).splitlines()[0]
             raise ConfigError(source or str(filename), f"not valid YAML{at}: {problem}") from err
+        if raw is None:
+            raise ConfigError(source or str(filename), "is empty; expected a mapping of scenario fields") from err
         found = _locate_yaml_error(schema, raw, "")
         if found is None:
             raise ConfigError(source or str(filename), str(err).strip().splitlines()[0]) from err
@@ -113,9 +115,10 @@ def _describe_type(hint) -> str:
     import typing
 
     names = {float: "a number", int: "an integer", bool: "true or false", str: "a string"}
+    plurals = {float: "numbers", int: "integers", bool: "booleans", str: "strings"}
     if typing.get_origin(hint) in (list, tuple):
         (item, *_) = typing.get_args(hint) or (None,)
-        return f"a list of {names.get(item, 'values').removeprefix('a ').removeprefix('an ')}s"
+        return f"a list of {plurals.get(item, 'values')}"
     return names.get(hint, getattr(hint, "__name__", str(hint)))
 
 
