@@ -1,0 +1,25 @@
+"""The paper's closed loop (Section 4): two-link arm, eq 10 admittance, eq 35 disturbance, eq 36
+push, and the proposed FTISMC+BSP controller.
+
+    python diagrams/paper_two_link.py      # rewrites paper_two_link.svg and _controller.svg
+
+Swap the controller in the one marked line: any name in ftismc_drake.controllers.CONTROLLER_NAMES
+(e.g. "pid", "ismc_ctc", "ftismc_singular_bsp"), or your own factory with the controller port
+contract (ftismc_drake.builder.ControllerFactory). The rest of the loop does not change.
+"""
+
+from ftismc_drake.builder import build_diagram
+from ftismc_drake.scenario import load_scenario
+
+SCENARIO = "paper.yaml"
+CONTROLLER = "ftismc_bsp"  # <- the one line that swaps the controller
+
+
+def build():
+    return build_diagram(load_scenario(SCENARIO), CONTROLLER)
+
+
+if __name__ == "__main__":
+    from common import write_svgs
+
+    write_svgs(build(), __file__)
