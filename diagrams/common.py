@@ -24,9 +24,18 @@ def dot_to_svg(dot: str) -> str:
     return subprocess.run(["dot", "-Tsvg"], input=dot, capture_output=True, text=True, check=True).stdout
 
 
+# Where Drake writes a system's id: node names (s12, in nodes and edges), subgraph clusters
+# (cluster12diagram, clusters12in), a diagram's port nodes (s12in) and the graph name (_12).
+_SYSTEM_ID = re.compile(r"(?<![\w\"=])(clusters|cluster|s|_)(\d+)(?=diagram\b|subsystems\b|in\b|out\b|[ :\[{]|$)",
+                        re.M)
+
+
 def canonical_dot(dot: str) -> str:
-    """The GraphViz text with each run of edge lines sorted: Drake lists a diagram's connections
-    in no fixed order, and a stable text keeps the committed SVGs from changing on every run."""
+    """The GraphViz text with system ids renumbered in order of appearance and each run of edge
+    lines sorted: Drake numbers systems per process and lists connections in no fixed order, and
+    a stable text keeps the committed SVGs from changing when nothing drawn has changed."""
+    ids: dict[str, int] = {}
+    dot = _SYSTEM_ID.sub(lambda m: f"{m.group(1)}{ids.setdefault(m.group(2), len(ids) + 1)}", dot)
     lines, out, edges = dot.splitlines(), [], []
     for line in lines + [""]:
         if "->" in line:

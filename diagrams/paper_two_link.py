@@ -11,15 +11,12 @@ contract (ftismc_drake.builder.ControllerFactory). The rest of the loop does not
 from ftismc_drake.builder import build_diagram
 from ftismc_drake.scenario import load_scenario
 
+from common import write_svgs
+
 SCENARIO = "paper.yaml"
 CONTROLLER = "ftismc_bsp"  # <- the one line that swaps the controller
 
-
-def build():
-    return build_diagram(load_scenario(SCENARIO), CONTROLLER)
-
+built = build_diagram(load_scenario(SCENARIO), CONTROLLER)  # built.diagram is the whole loop
 
 if __name__ == "__main__":
-    from common import write_svgs
-
-    write_svgs(build(), __file__)
+    write_svgs(built, __file__)

@@ -1,23 +1,19 @@
-"""The paper's study on the 3-link planar arm (scenarios/three_link.yaml): the same loop, with
-one redundant joint held by the null-space posture term.
+"""Three links in the paper's vertical plane (scenarios/three_link.yaml). The task [x, z] is the
+paper's, so one joint is redundant and the null-space posture term holds it.
 
-    python diagrams/three_link.py          # rewrites three_link.svg and _controller.svg
-
-Swap the controller in the one marked line (a CONTROLLER_NAMES name or a ControllerFactory).
+Run `python diagrams/three_link.py` for three_link.svg and three_link_controller.svg; the
+marked line picks the controller.
 """
 
 from ftismc_drake.builder import build_diagram
 from ftismc_drake.scenario import load_scenario
 
+from common import write_svgs
+
 SCENARIO = "three_link.yaml"
 CONTROLLER = "ftismc_bsp"  # <- the one line that swaps the controller
 
-
-def build():
-    return build_diagram(load_scenario(SCENARIO), CONTROLLER)
-
+built = build_diagram(load_scenario(SCENARIO), CONTROLLER)  # built.diagram is the whole loop
 
 if __name__ == "__main__":
-    from common import write_svgs
-
-    write_svgs(build(), __file__)
+    write_svgs(built, __file__)
