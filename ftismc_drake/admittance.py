@@ -3,10 +3,26 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, Context, ContinuousState, LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import Adder, LinearSystem
 
 
-class AdmittanceFilter(LeafSystem):
+def admittance_matrices(mass, damping, stiffness) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(A, B, C, D) of eq 10 per task axis, state [xi; xi_dot], input f_e, output
+    [xi; xi_dot; xi_ddot] with xi_ddot = (f_e - k_b xi_dot - k_k xi) / k_m."""
+    m, b, k = (np.asarray(a, dtype=float) for a in (mass, damping, stiffness))
+    d = m.size
+    I, Z = np.eye(d), np.zeros((d, d))
+    accel_x = np.hstack([np.diag(-k / m), np.diag(-b / m)])  # xi_ddot from [xi; xi_dot]
+    accel_f = np.diag(1.0 / m)  # xi_ddot from f_e
+    A = np.vstack([np.hstack([Z, I]), accel_x])
+    B = np.vstack([Z, accel_f])
+    C = np.vstack([np.eye(2 * d), accel_x])
+    D = np.vstack([np.zeros((2 * d, d)), accel_f])
+    return A, B, C, D
+
+
+class AdmittanceFilter(Diagram):
     """k_m xi'' + k_b xi' + k_k xi = f_e per task axis (eq 10; k_m mass, k_b damping,
     k_k stiffness: see erratum 3), with xi = x_r - x_d.
 
@@ -14,6 +30,9 @@ class AdmittanceFilter(LeafSystem):
     Input  `force`: f_e (d), newtons.
     Output `reference`: [x_r; xdot_r; xddot_r] (3d).
     Continuous state: [xi; xi_dot] (2d), zero by default.
+
+    Eq 10 is linear, so it is Drake's `LinearSystem` (named "eq10") plus an `Adder` for x_d:
+    the simulator evaluates both in C++.
     """
 
     def __init__(self, mass, damping, stiffness):
@@ -22,31 +41,13 @@ class AdmittanceFilter(LeafSystem):
         self.damping = np.asarray(damping, dtype=float)
         self.stiffness = np.asarray(stiffness, dtype=float)
         d = self.mass.size
-        self._d = d
-        self._desired = self.DeclareVectorInputPort("desired", 3 * d)
-        self._force = self.DeclareVectorInputPort("force", d)
-        self.DeclareContinuousState(d, d, 0)  # xi as q, xi_dot as v
-        self.DeclareVectorOutputPort(
-            "reference", 3 * d, self._calc_reference,
-            prerequisites_of_calc={
-                self.xc_ticket(), self._desired.ticket(), self._force.ticket()
-            },
+        builder = DiagramBuilder()
+        filt = builder.AddNamedSystem(
+            "eq10", LinearSystem(*admittance_matrices(self.mass, self.damping, self.stiffness))
         )
-
-    def _xi_ddot(self, xi: np.ndarray, xi_dot: np.ndarray, f: np.ndarray) -> np.ndarray:
-        return (f - self.damping * xi_dot - self.stiffness * xi) / self.mass  # eq 10
-
-    def DoCalcTimeDerivatives(self, context: Context, derivatives: ContinuousState) -> None:
-        z = context.get_continuous_state_vector().CopyToVector()
-        d = self._d
-        xi, xi_dot = z[:d], z[d:]
-        derivatives.get_mutable_vector().SetFromVector(
-            np.concatenate([xi_dot, self._xi_ddot(xi, xi_dot, self._force.Eval(context))])
-        )
-
-    def _calc_reference(self, context: Context, output: BasicVector) -> None:
-        z = context.get_continuous_state_vector().CopyToVector()
-        d = self._d
-        xi, xi_dot = z[:d], z[d:]
-        xi_ddot = self._xi_ddot(xi, xi_dot, self._force.Eval(context))
-        output.SetFromVector(self._desired.Eval(context) + np.concatenate([xi, xi_dot, xi_ddot]))
+        add = builder.AddNamedSystem("x_d_plus_xi", Adder(2, 3 * d))
+        builder.Connect(filt.get_output_port(), add.get_input_port(1))
+        builder.ExportInput(add.get_input_port(0), "desired")
+        builder.ExportInput(filt.get_input_port(), "force")
+        builder.ExportOutput(add.get_output_port(), "reference")
+        builder.BuildInto(self)

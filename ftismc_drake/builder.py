@@ -179,6 +179,8 @@ def build_diagram(
         "f_e": human.GetOutputPort("task_force"),
         "u": ctrl.GetOutputPort("task_force"),
         "tau": tau_port,
+        # The arm's own forward dynamics, so Psi (uncertainty.py) needs no re-simulation.
+        "vdot": plant.get_generalized_acceleration_output_port(),
     }
     if a.torque_limit:  # the commanded torque, before the actuators clip it
         sources["tau_cmd"] = ctrl.GetOutputPort("generalized_force")
@@ -200,7 +202,7 @@ def build_diagram(
 class SimulationResult:
     """Logs and scores of one run.
 
-    logs: arrays keyed t, q, v, x, x_r, xdot_r, xddot_r, x_d, f_e, u, tau [, sigma, u0]; signals are (dim x samples).
+    logs: arrays keyed t, q, v, vdot, x, x_r, xdot_r, xddot_r, x_d, f_e, u, tau [, sigma, u0]; signals are (dim x samples).
     summary: the JSON-ready scores (see `summarize`).
     """
 

@@ -2,14 +2,21 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 
+def eq35_f(q1: float, q2: float) -> float:
+    """f = 2 c1 s2 + 5 c1^2, the first entry of F(q) in eq 35, N m."""
+    c1 = math.cos(q1)
+    return 2.0 * c1 * math.sin(q2) + 5.0 * c1 * c1
+
+
 def eq35(q1: float, q2: float) -> np.ndarray:
-    """F(q) = [2 c1 s2 + 5 c1^2, -(2 c1 s2 + 5 c1^2)], N m (eq 35)."""
-    c1 = np.cos(q1)
-    f = 2.0 * c1 * np.sin(q2) + 5.0 * c1 * c1
+    """F(q) = [f, -f] with f = 2 c1 s2 + 5 c1^2, N m (eq 35)."""
+    f = eq35_f(q1, q2)
     return np.array([f, -f])
 
 
@@ -38,8 +45,14 @@ class LumpedDisturbance(LeafSystem):
         """The generalized force this system applies at configuration q."""
         i, j = self._joints
         tau = np.zeros(self._n)
-        tau[[i, j]] = -self.scale * eq35(q[i], q[j])
+        tau[[i, j]] = -self.scale * eq35(float(q[i]), float(q[j]))
         return tau
 
     def _calc(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self.evaluate(self._state.Eval(context)[: self._n]))
+        # Evaluated at every derivative evaluation: scalar math, written in place.
+        i, j = self._joints
+        x = self._state.Eval(context)
+        f = self.scale * eq35_f(x[i], x[j])
+        y = output.get_mutable_value()
+        y[:] = 0.0
+        y[i], y[j] = -f, f

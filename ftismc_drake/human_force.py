@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialForce
@@ -17,10 +19,10 @@ def push_profile(t: float, t_on: float, t_off: float, ramp: float) -> float:
     if t < t_on or t >= t_off:
         return 0.0
     if t < t_on + ramp:
-        return 1.0 - np.cos(np.pi * (t - t_on) / ramp)
+        return 1.0 - math.cos(math.pi * (t - t_on) / ramp)
     if t < t_off - ramp:
         return 2.0
-    return 1.0 + np.cos(np.pi * (t - (t_off - ramp)) / ramp)
+    return 1.0 + math.cos(math.pi * (t - (t_off - ramp)) / ramp)
 
 
 class HumanForce(LeafSystem):
@@ -29,6 +31,11 @@ class HumanForce(LeafSystem):
     Output `task_force`: f_e in task coordinates (d), newtons; drives the admittance filter.
     Output `spatial_forces`: the same force as a list with one `ExternallyAppliedSpatialForce`
         at the end-effector point, for the plant's `applied_spatial_force` input.
+
+    Both outputs are evaluated at every derivative evaluation (the plant and the admittance
+    filter need them), so the calcs reuse preallocated objects. No Drake primitive produces
+    the plant's abstract spatial-force list, and Drake's `SymbolicVectorSystem` cannot be
+    stateless in a continuous diagram (it rejects CalcTimeDerivatives), hence Python here.
     """
 
     def __init__(
@@ -46,32 +53,37 @@ class HumanForce(LeafSystem):
         self.amplitudes = np.asarray(amplitudes, dtype=float)
         self.t_on, self.t_off, self.ramp = float(t_on), float(t_off), float(ramp)
         self._S = np.asarray(selector, dtype=float)
+        self._ST_a = self._S.T @ self.amplitudes  # world force per unit profile
         F = plant.GetFrameByName(frame)
-        body = F.body()
-        # The applied point, expressed in the body frame.
-        X_BF = F.GetFixedPoseInBodyFrame()
-        self._body_index = body.index()
-        self._p_BoBq_B = X_BF.multiply(np.asarray(point, dtype=float))
+        # The applied point, expressed in the body frame. One force object serves every calc:
+        # set_value copies it into the port's value.
+        self._force = ExternallyAppliedSpatialForce()
+        self._force.body_index = F.body().index()
+        self._force.p_BoBq_B = F.GetFixedPoseInBodyFrame().multiply(np.asarray(point, dtype=float))
+        self._zero3 = np.zeros(3)
+        self._force.F_Bq_W = SpatialForce(self._zero3, self._zero3)
+        self._forces = [self._force]
         d = self.amplitudes.size
         time = {self.time_ticket()}
         self.DeclareVectorOutputPort("task_force", d, self._calc_task, prerequisites_of_calc=time)
         self.DeclareAbstractOutputPort(
             "spatial_forces",
-            lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
+            lambda: AbstractValue.Make([self._force]),
             self._calc_spatial,
             prerequisites_of_calc=time,
         )
 
+    def _profile(self, t: float) -> float:
+        return push_profile(t, self.t_on, self.t_off, self.ramp)
+
     def evaluate(self, t: float) -> np.ndarray:
         """f_e(t) in task coordinates, newtons."""
-        return self.amplitudes * push_profile(t, self.t_on, self.t_off, self.ramp)
+        return self.amplitudes * self._profile(t)
 
     def _calc_task(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(self.evaluate(context.get_time()))
 
     def _calc_spatial(self, context: Context, output) -> None:
-        force = ExternallyAppliedSpatialForce()
-        force.body_index = self._body_index
-        force.p_BoBq_B = self._p_BoBq_B
-        force.F_Bq_W = SpatialForce(np.zeros(3), self._S.T @ self.evaluate(context.get_time()))
-        output.set_value([force])
+        # S^T (a p) = (S^T a) p: the same force, one small product instead of two.
+        self._force.F_Bq_W = SpatialForce(self._zero3, self._ST_a * self._profile(context.get_time()))
+        output.set_value(self._forces)

@@ -47,7 +47,6 @@ class TaskSelection:
         return S
 
 
-@dataclass(frozen=True)
 class TaskState:
     """Everything a task-space law needs at one instant (eq 5), from the controller's model.
 
@@ -59,18 +58,26 @@ class TaskState:
         consistent null space of the task; zero when the arm is not redundant.
     tau_g: generalized gravity forces of the model, (n,).
     q, v: the joint state the above was computed at.
+    Xi_inv: Xi^-1 (d x d), the task inertia; computed on first use and kept, so every law that
+        reads the same TaskState shares one inversion.
+
+    A plain slotted class rather than a dataclass: one is built per derivative evaluation in
+    continuous mode, and the frozen dataclass constructor cost more than the kinematics.
+    Treat it as immutable.
     """
 
-    x: np.ndarray
-    xdot: np.ndarray
-    J: np.ndarray
-    Jdot_v: np.ndarray
-    Xi: np.ndarray
-    Gamma: np.ndarray
-    null_projector: np.ndarray
-    tau_g: np.ndarray
-    q: np.ndarray
-    v: np.ndarray
+    __slots__ = ("x", "xdot", "J", "Jdot_v", "Xi", "Gamma", "null_projector", "tau_g", "q", "v", "_Xi_inv")
+
+    def __init__(self, x, xdot, J, Jdot_v, Xi, Gamma, null_projector, tau_g, q, v):
+        self.x, self.xdot, self.J, self.Jdot_v, self.Xi = x, xdot, J, Jdot_v, Xi
+        self.Gamma, self.null_projector, self.tau_g, self.q, self.v = Gamma, null_projector, tau_g, q, v
+        self._Xi_inv = None
+
+    @property
+    def Xi_inv(self) -> np.ndarray:
+        if self._Xi_inv is None:
+            self._Xi_inv = np.linalg.inv(self.Xi)
+        return self._Xi_inv
 
     @classmethod
     def zeros(cls, d: int, n: int) -> "TaskState":
@@ -96,7 +103,10 @@ class TaskKinematics:
         self._rows = [AXIS_INDEX[a] for a in task.axes]
         self._origin = np.asarray(task.origin, dtype=float)
         self._scratch = plant.CreateDefaultContext()
+        self._world = plant.world_frame()
+        self._n = plant.num_positions()
         self._redundant = plant.num_velocities() > task.dim
+        self._no_null = np.zeros((self._n, self._n))
 
     def position(self, q: np.ndarray) -> np.ndarray:
         """x(q) = S p_EE(q) - origin, metres."""
@@ -105,9 +115,7 @@ class TaskKinematics:
 
     def world_point(self) -> np.ndarray:
         """World position of the tracked point at the scratch context's state."""
-        return self.plant.CalcPointsPositions(
-            self._scratch, self._frame, self._point, self.plant.world_frame()
-        )[:, 0]
+        return self.plant.CalcPointsPositions(self._scratch, self._frame, self._point, self._world)[:, 0]
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """The (d x n) task Jacobian at q."""
@@ -115,40 +123,43 @@ class TaskKinematics:
         return self._translational_jacobian()[self._rows]
 
     def _translational_jacobian(self) -> np.ndarray:
-        world = self.plant.world_frame()
+        world = self._world
         return self.plant.CalcJacobianTranslationalVelocity(
             self._scratch, JacobianWrtVariable.kV, self._frame, self._point, world, world
         )
 
     def evaluate(self, qv: np.ndarray) -> TaskState:
-        """All task quantities of eq 2-5 at the joint state qv = [q; v]."""
-        plant, ctx, rows = self.plant, self._scratch, self._rows
-        n = plant.num_positions()
-        q, v = qv[:n], qv[n:]
+        """All task quantities of eq 2-5 at the joint state qv = [q; v].
+
+        Called once per derivative evaluation in continuous mode, so it makes each plant query
+        once and keeps the numpy work to a handful of calls.
+        """
+        plant, ctx, rows, n = self.plant, self._scratch, self._rows, self._n
+        qv = np.asarray(qv, dtype=float)
+        q, v = qv[:n].copy(), qv[n:].copy()
         plant.SetPositionsAndVelocities(ctx, qv)
-        world = plant.world_frame()
-        J = self._translational_jacobian()[rows]
+        world, frame, point = self._world, self._frame, self._point
+        J = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, frame, point, world, world)[rows]
         Jdot_v = plant.CalcBiasTranslationalAcceleration(
-            ctx, JacobianWrtVariable.kV, self._frame, self._point, world, world
+            ctx, JacobianWrtVariable.kV, frame, point, world, world
         )[rows, 0]
         M = plant.CalcMassMatrix(ctx)
         tau_g = plant.CalcGravityGeneralizedForces(ctx)
-        bias = plant.CalcBiasTerm(ctx) - tau_g
-        # One factorisation of M serves both Xi and Gamma.
-        sol = np.linalg.solve(M, np.column_stack([J.T, bias]))
-        Minv_JT, Minv_bias = sol[:, :-1], sol[:, -1]
+        # One factorisation of M serves both Xi and Gamma: solve M [A | b] = [J^T | Cv - tau_g].
+        rhs = np.empty((n, J.shape[0] + 1))
+        rhs[:, :-1] = J.T
+        rhs[:, -1] = plant.CalcBiasTerm(ctx) - tau_g
+        sol = np.linalg.solve(M, rhs)
+        Minv_JT = sol[:, :-1]
         Xi = J @ Minv_JT
-        Gamma = Jdot_v - J @ Minv_bias
+        Gamma = Jdot_v - J @ sol[:, -1]
         if self._redundant:
             Jbar = np.linalg.solve(Xi, Minv_JT.T).T  # M^-1 J^T Xi^-1
             null_projector = np.eye(n) - J.T @ Jbar.T
         else:
-            null_projector = np.zeros((n, n))
-        x = self.world_point()[rows] - self._origin
-        return TaskState(
-            x=x, xdot=J @ v, J=J, Jdot_v=Jdot_v, Xi=Xi, Gamma=Gamma,
-            null_projector=null_projector, tau_g=tau_g, q=q.copy(), v=v.copy(),
-        )
+            null_projector = self._no_null
+        x = plant.CalcPointsPositions(ctx, frame, point, world)[rows, 0] - self._origin
+        return TaskState(x, J @ v, J, Jdot_v, Xi, Gamma, null_projector, tau_g, q, v)
 
 
 class TaskSpaceModel(LeafSystem):

@@ -87,8 +87,10 @@ def build_controller(
       input  `plant_state` ([q; v]), input `reference` ([x_r; xdot_r; xddot_r]);
       output `generalized_force` (tau), `task_force` (u) and, with a layer, `sliding_variable`
       (sigma) and `nominal_task_force` (u0).
-    In discrete mode the outputs pass through zero-order holds at the controller period, so the
-    arm sees a torque computed from the state sampled at t_k and held until t_k+1.
+    A law with an `integral` input gets a Drake integrator (`Execution.integrator`) closing it
+    with its `integrand` output. In discrete mode the outputs pass through zero-order holds at
+    the controller period, so the arm sees a torque computed from the state sampled at t_k and
+    held until t_k+1, and between samples the simulator evaluates none of the laws.
     """
     d, n = task.dim, model_plant.num_velocities()
     builder = DiagramBuilder()
@@ -102,6 +104,12 @@ def build_controller(
     laws = [nominal] + ([layer] if layer is not None else [])
     for law in laws:
         builder.Connect(model.get_output_port(), law.GetInputPort("task_state"))
+        if law.HasInputPort("integral"):
+            # The law's integral state lives in a Drake integrator (see controllers.base).
+            size = law.GetInputPort("integral").size()
+            integrator = builder.AddNamedSystem(f"{law.get_name()}_integral", execution.integrator(size))
+            builder.Connect(law.GetOutputPort("integrand"), integrator.get_input_port())
+            builder.Connect(integrator.get_output_port(), law.GetInputPort("integral"))
     builder.Connect(model.get_output_port(), to_torque.GetInputPort("task_state"))
     u_port = nominal.GetOutputPort("task_force")
     if layer is not None:

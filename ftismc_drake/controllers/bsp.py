@@ -63,4 +63,4 @@ class FixedTimeBackstepping(NominalController):
         alpha_s_dot = -slope * s1_dot + tr.xddot_r
         s2 = tr.ts.xdot - alpha_s
         rhs = -tr.ts.Gamma + alpha_s_dot - g.lambda1 * s2 - g.lambda2 * sig(s2, a) - g.lambda3 * sig(s2, b)
-        return np.linalg.solve(tr.ts.Xi, rhs)  # eq 30
+        return tr.ts.Xi_inv @ rhs  # eq 30

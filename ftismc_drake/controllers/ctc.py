@@ -36,4 +36,4 @@ class TaskCtc(NominalController):
     def task_force(self, context: Context) -> np.ndarray:
         g, tr = self.gains, self._tracking(context)
         a = tr.xddot_r - tr.ts.Gamma - g.kd * tr.edot - g.kp * tr.e
-        return np.linalg.solve(tr.ts.Xi, a)
+        return tr.ts.Xi_inv @ a

@@ -12,9 +12,11 @@ s(0) is a discrete state of the context, captured by an initialization event.
 
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
-from pydrake.systems.framework import Context, DiscreteValues
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import Context, DiscreteValues, ValueProducer
 
 from ..switching import SWITCHING_KINDS, sig, switch
 from ..validation import (
@@ -86,13 +88,24 @@ class ReachingGains:
         )
 
 
+class LayerTerms(NamedTuple):
+    """What the layer computes at one instant; every output port reads one cached copy."""
+
+    s: np.ndarray
+    sigma: np.ndarray
+    u: np.ndarray
+    z_dot: np.ndarray
+
+
 class IntegralSlidingModeLayer(TaskSpaceLaw):
     """ISMC over a nominal law.
 
-    Inputs:  `task_state`, `reference`, `nominal_task_force` (u0, d).
-    Outputs: `task_force` (u = u0 + u_s), `sliding_variable` (sigma), `surface` (s).
-    State:   z (d) [and w (d) for super-twisting] as continuous or discrete state; s(0) (d) as
-             a discrete state set at initialization.
+    Inputs:  `task_state`, `reference`, `nominal_task_force` (u0, d), `integral` (z).
+    Outputs: `task_force` (u = u0 + u_s), `sliding_variable` (sigma), `surface` (s),
+             `integrand` (z_dot).
+    State:   z (d) [and w (d) for super-twisting], integrated by the Drake integrator that
+             `build_controller` attaches to `integral`/`integrand`; s(0) (d) as a discrete state
+             of this system, set at initialization.
     """
 
     def __init__(
@@ -110,22 +123,36 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
         self._surface = make_surface(surface, surface_gains)
         self.reaching, self.switching = reaching, switching
         self._sta = switching.kind == "super_twisting"
+        self._gain_sw = switching.rho + switching.epsilon
         d = task_dim
         self._u0_port = self.DeclareVectorInputPort("nominal_task_force", d)
         self._s0_group = self.DeclareDiscreteState(d)
         self.DeclareInitializationDiscreteUpdateEvent(self._capture_s0)
         self._declare_integral(2 * d if self._sta else d)
-        deps = self._input_tickets() | {self._state_ticket(), self.discrete_state_ticket(self._s0_group)}
-        self._declare_task_force(self.task_force, {self._u0_port.ticket()} | deps)
-        self.DeclareVectorOutputPort(
-            "sliding_variable", d, lambda c, out: out.SetFromVector(self.sigma(c)),
+        deps = (self._input_tickets() | self._integral_tickets()
+                | {self._u0_port.ticket(), self.discrete_state_ticket(self._s0_group)})
+        # One computation per context serves all four outputs (and, in discrete mode, the
+        # holds and the integrator that all sample them at t_k).
+        self._terms = self.DeclareCacheEntry(
+            "layer_terms",
+            ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc_terms),
             prerequisites_of_calc=deps,
+        ).cache_index()
+        terms_ticket = {self.cache_entry_ticket(self._terms)}
+        self._declare_task_force(lambda c: self._eval_terms(c).u, terms_ticket)
+        self.DeclareVectorOutputPort(
+            "sliding_variable", d, lambda c, out: out.SetFromVector(self._eval_terms(c).sigma),
+            prerequisites_of_calc=terms_ticket,
         )
         self.DeclareVectorOutputPort(
             "surface", d,
             lambda c, out: out.SetFromVector(self._surface_value(self._tracking(c))),
             prerequisites_of_calc=self._input_tickets(),
         )
+        self._declare_integrand(lambda c: self._eval_terms(c).z_dot, terms_ticket)
+
+    def _eval_terms(self, context: Context) -> LayerTerms:
+        return self.get_cache_entry(self._terms).Eval(context)
 
     def _surface_value(self, tr) -> np.ndarray:
         return self._surface.value(tr.e, tr.edot)
@@ -141,33 +168,31 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
 
     def sigma(self, context: Context) -> np.ndarray:
         """sigma = s - s(0) - z (eq 14 / eq 25); zero at t = 0 by construction."""
-        tr = self._tracking(context)
-        z = self._integral(context)[: self._d]
-        return self._surface_value(tr) - self.s0(context) - z
+        return self._eval_terms(context).sigma
 
-    def _switching_accel(self, context: Context, sigma: np.ndarray) -> np.ndarray:
-        """The task acceleration -(rho+eps) sw(sigma) - reach(sigma) of eq 17 (before Xi^-1)."""
+    def _calc_terms(self, context: Context, value: AbstractValue) -> None:
+        tr = self._tracking(context)
+        ts, d = tr.ts, self._d
+        u0 = self._u0_port.Eval(context)
+        z = self._integral(context)
+        s = self._surface.value(tr.e, tr.edot)
+        sigma = s - self.s0(context) - z[:d]
+        # eq 17: u = u0 + Xi^-1 (-(rho + eps) sw(sigma) - reach(sigma)).
+        u = u0 + ts.Xi_inv @ self._switching_accel(sigma, z[d:])
+        eddot_nominal = ts.Xi @ u0 + ts.Gamma - tr.xddot_r
+        z_dot = self._surface.nominal_rate(tr.e, tr.edot, eddot_nominal)  # eq 14 / eq 25
+        if self._sta:
+            z_dot = np.concatenate([z_dot, -self.switching.st_k2 * np.sign(sigma)])
+        value.set_value(LayerTerms(s, sigma, u, z_dot))
+
+    def _switching_accel(self, sigma: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """The task acceleration -(rho+eps) sw(sigma) - reach(sigma) of eq 17 (before Xi^-1);
+        w is the super-twisting state (empty otherwise)."""
         sw, r = self.switching, self.reaching
         if self.surface_kind == "linear":
             reach = r.linear_k * sigma
         else:
             reach = r.k3 * sig(sigma, r.p) + r.k4 * sig(sigma, r.q)
         if self._sta:
-            w = self._integral(context)[self._d :]
             return -sw.st_k1 * sig(sigma, 0.5) + w - reach
-        return -(sw.rho + sw.epsilon) * switch(sigma, sw.kind, sw.phi) - reach
-
-    def task_force(self, context: Context) -> np.ndarray:
-        tr = self._tracking(context)
-        u0 = self._u0_port.Eval(context)
-        sigma = self.sigma(context)
-        return u0 + np.linalg.solve(tr.ts.Xi, self._switching_accel(context, sigma))  # eq 17
-
-    def _integrand(self, context: Context) -> np.ndarray:
-        tr = self._tracking(context)
-        u0 = self._u0_port.Eval(context)
-        eddot_nominal = tr.ts.Xi @ u0 + tr.ts.Gamma - tr.xddot_r
-        z_dot = self._surface.nominal_rate(tr.e, tr.edot, eddot_nominal)  # eq 14 / eq 25
-        if not self._sta:
-            return z_dot
-        return np.concatenate([z_dot, -self.switching.st_k2 * np.sign(self.sigma(context))])
+        return -self._gain_sw * switch(sigma, sw.kind, sw.phi) - reach
