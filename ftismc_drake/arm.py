@@ -6,9 +6,10 @@ import numpy as np
 from pydrake.multibody.parsing import Parser
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import RevoluteJoint, SpatialInertia
+from pydrake.multibody.tree import RevoluteJoint, RotationalInertia, SpatialInertia
 
 from .models import model_path, scaled_sdf
+from .validation import ConfigError
 
 
 def add_arm(
@@ -29,9 +30,8 @@ def add_arm(
 def add_payload(plant: MultibodyPlant, frame: str, mass: float, point) -> None:
     """Welds a point mass `mass` (kg) at `point` (m, in `frame`) onto the arm (not finalised)."""
     F = plant.GetFrameByName(frame)
-    body = plant.AddRigidBody(
-        "payload", SpatialInertia.PointMass(mass, np.zeros(3)), F.body().model_instance()
-    )
+    inertia = SpatialInertia.MakeFromCentralInertia(mass, np.zeros(3), RotationalInertia(0.0, 0.0, 0.0))
+    body = plant.AddRigidBody("payload", F.body().model_instance(), inertia)
     plant.WeldFrames(F, body.body_frame(), RigidTransform(np.asarray(point, dtype=float)))
 
 
@@ -40,6 +40,8 @@ def set_joint_damping(plant: MultibodyPlant, damping) -> None:
     joints = [
         plant.get_joint(i) for i in plant.GetJointIndices() if isinstance(plant.get_joint(i), RevoluteJoint)
     ]
+    if len(damping) != len(joints):
+        raise ConfigError("mismatch.joint_friction", f"must have {len(joints)} entries (one per joint), got {len(damping)}")
     for joint, value in zip(joints, damping):
         joint.set_default_damping(float(value))
 

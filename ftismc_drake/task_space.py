@@ -58,6 +58,7 @@ class TaskState:
         consistent null space of the task; zero when the arm is not redundant.
     tau_g: generalized gravity forces of the model, (n,).
     q, v: the joint state the above was computed at.
+    M: the model's mass matrix (n x n), for the null-space posture term (controllers/torque.py).
     Xi_inv: Xi^-1 (d x d), the task inertia; computed on first use and kept, so every law that
         reads the same TaskState shares one inversion.
 
@@ -66,11 +67,12 @@ class TaskState:
     Treat it as immutable.
     """
 
-    __slots__ = ("x", "xdot", "J", "Jdot_v", "Xi", "Gamma", "null_projector", "tau_g", "q", "v", "_Xi_inv")
+    __slots__ = ("x", "xdot", "J", "Jdot_v", "Xi", "Gamma", "null_projector", "tau_g", "q", "v", "M", "_Xi_inv")
 
-    def __init__(self, x, xdot, J, Jdot_v, Xi, Gamma, null_projector, tau_g, q, v):
+    def __init__(self, x, xdot, J, Jdot_v, Xi, Gamma, null_projector, tau_g, q, v, M=None):
         self.x, self.xdot, self.J, self.Jdot_v, self.Xi = x, xdot, J, Jdot_v, Xi
         self.Gamma, self.null_projector, self.tau_g, self.q, self.v = Gamma, null_projector, tau_g, q, v
+        self.M = M
         self._Xi_inv = None
 
     @property
@@ -84,7 +86,7 @@ class TaskState:
         """A placeholder of the right shapes (model value for ports)."""
         zd, zn = np.zeros(d), np.zeros(n)
         return cls(x=zd, xdot=zd, J=np.zeros((d, n)), Jdot_v=zd, Xi=np.eye(d), Gamma=zd,
-                   null_projector=np.zeros((n, n)), tau_g=zn, q=zn, v=zn)
+                   null_projector=np.zeros((n, n)), tau_g=zn, q=zn, v=zn, M=np.eye(n))
 
 
 class TaskKinematics:
@@ -159,7 +161,7 @@ class TaskKinematics:
         else:
             null_projector = self._no_null
         x = plant.CalcPointsPositions(ctx, frame, point, world)[rows, 0] - self._origin
-        return TaskState(x, J @ v, J, Jdot_v, Xi, Gamma, null_projector, tau_g, q, v)
+        return TaskState(x, J @ v, J, Jdot_v, Xi, Gamma, null_projector, tau_g, q, v, M)
 
 
 class TaskSpaceModel(LeafSystem):

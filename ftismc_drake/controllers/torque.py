@@ -13,21 +13,30 @@ from ..validation import require_nonnegative
 
 @dataclass
 class PostureGains:
-    """Null-space posture term for redundant arms (docs/assumptions.md, "Redundancy").
+    """Null-space posture term for redundant arms (docs/arms.md, "Redundancy").
 
-    tau_posture = -kp (q - q_posture) - kd v - tau_g, projected by N^T = I - J^T Jbar^T with the
-    dynamically consistent Jbar = M^-1 J^T Xi^-1, so J M^-1 N^T = 0: it cannot accelerate the task.
-    kp: posture stiffness, N m/rad.  kd: posture damping, N m s/rad.
+    tau = J^T u + N^T tau_posture,  tau_posture = -kp (q - q_posture) - D v - tau_g,
+    D = diag(kd + 2 zeta sqrt(kp M_ii)), with N^T = I - J^T Jbar^T and the dynamically
+    consistent Jbar = M^-1 J^T Xi^-1 (M, tau_g of the controller's model). J M^-1 N^T = 0, so
+    the term cannot accelerate the task. The stiffness is the same on every joint, so the
+    posture the arm settles to is the one nearest q_posture in plain joint distance; the
+    damping follows each joint's own inertia, so each joint is near critically damped whether
+    it is a shoulder of 1.5 kg m^2 or a wrist of 4e-4 kg m^2 (a fixed damping that suits the
+    shoulder is unstable on that wrist at a 1 kHz sample rate).
+    kp: posture stiffness, N m/rad.  kd: damping added on every joint, N m s/rad.
+    damping_ratio: zeta, the inertia-scaled damping (dimensionless).
     q_posture: rad, one per joint; empty means the initial configuration.
     """
 
     kp: float = 20.0
-    kd: float = 5.0
+    kd: float = 0.0
+    damping_ratio: float = 1.0
     q_posture: list[float] = field(default_factory=list)
 
     def validate(self, prefix: str) -> None:
         require_nonnegative(f"{prefix}.kp", self.kp)
         require_nonnegative(f"{prefix}.kd", self.kd)
+        require_nonnegative(f"{prefix}.damping_ratio", self.damping_ratio)
 
 
 class TaskForceToTorque(LeafSystem):
@@ -35,7 +44,7 @@ class TaskForceToTorque(LeafSystem):
 
     def __init__(self, task_dim: int, num_velocities: int, posture: PostureGains, q_posture):
         super().__init__()
-        self._kp, self._kd = posture.kp, posture.kd
+        self._kp, self._kd, self._zeta = posture.kp, posture.kd, posture.damping_ratio
         self._q_posture = np.asarray(q_posture, dtype=float)
         self._redundant = num_velocities > task_dim
         self._task_port = self.DeclareAbstractInputPort(
@@ -51,6 +60,7 @@ class TaskForceToTorque(LeafSystem):
         ts: TaskState = self._task_port.Eval(context)
         tau = ts.J.T @ self._u_port.Eval(context)
         if self._redundant:
-            posture = -self._kp * (ts.q - self._q_posture) - self._kd * ts.v - ts.tau_g
+            damping = self._kd + 2.0 * self._zeta * np.sqrt(self._kp * np.diag(ts.M))
+            posture = -self._kp * (ts.q - self._q_posture) - damping * ts.v - ts.tau_g
             tau = tau + ts.null_projector @ posture
         output.SetFromVector(tau)
