@@ -9,7 +9,6 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import RevoluteJoint, RotationalInertia, SpatialInertia
 
 from .models import model_path, scaled_sdf
-from .validation import ConfigError
 
 
 def add_arm(
@@ -40,8 +39,6 @@ def set_joint_damping(plant: MultibodyPlant, damping) -> None:
     joints = [
         plant.get_joint(i) for i in plant.GetJointIndices() if isinstance(plant.get_joint(i), RevoluteJoint)
     ]
-    if len(damping) != len(joints):
-        raise ConfigError("mismatch.joint_friction", f"must have {len(joints)} entries (one per joint), got {len(damping)}")
     for joint, value in zip(joints, damping):
         joint.set_default_damping(float(value))
 
