@@ -224,7 +224,8 @@ def plot(rows: list[dict], bounds: dict, controllers: list[str], band: float, du
                        label=f"{label.replace('theorem', 'Theorem ')} bound = {bounds[label]:.3f} s")
         ax.set_xlabel("initial task error norm $|e(0)|$ [m]")
         ax.set_title(title)
-        ax.set_ylim(0, duration * 1.05)
+        ax.set_yscale("log")
+        ax.set_ylim(top=duration * 1.3)
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=6.5, loc="upper left")
     axes[0].set_ylabel("settling time [s]")
@@ -260,6 +261,35 @@ def summarize(rows: list[dict], controllers: list[str], bounds: dict) -> dict:
     return out
 
 
+def read_csv(path: Path) -> list[dict]:
+    """fixed_time.csv back as rows with numbers, None for empty cells and booleans."""
+    rows = []
+    with open(path, newline="") as f:
+        for raw in csv.DictReader(f):
+            row = {}
+            for key, value in raw.items():
+                if key in ("controller", "failed"):
+                    row[key] = value
+                elif key == "assumption1_holds":
+                    row[key] = value == "True"
+                else:
+                    row[key] = float(value) if value != "" else None
+            rows.append(row)
+    return rows
+
+
+def replot(out: Path) -> int:
+    import json
+
+    summary = json.loads((out / "bounds.json").read_text())
+    rows = read_csv(out / "fixed_time.csv")
+    controllers = list(summary["controllers"])
+    save_figure(out / "fixed_time.png",
+                plot(rows, summary["bounds"], controllers, summary["band_m"], summary["duration_s"]))
+    print(f"redrew {out / 'fixed_time.png'}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scenario", default=None)
@@ -276,8 +306,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--controllers", default="ftismc_bsp,ismc_bsp")
     p.add_argument("--workers", type=int, default=None)
     p.add_argument("--out", default="results/fixed_time")
+    p.add_argument("--replot", action="store_true",
+                   help="redraw fixed_time.png from the saved CSV and bounds.json, no runs")
     args = p.parse_args(argv)
     start = time.perf_counter()
+    if args.replot:
+        return replot(Path(args.out))
     scenario = study_scenario(load_scenario(args.scenario), args.duration)
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
     for name in controllers:
