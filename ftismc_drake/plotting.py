@@ -52,14 +52,7 @@ def inputs_figure(logs: dict[str, np.ndarray], title: str = ""):
     for j in range(n):
         axes[1].plot(t, logs["tau"][j], f"C{j}", lw=0.8, label=f"$\\tau_{j + 1}$")
     axes[1].set_ylabel("joint torque $\\tau$ [N m]")
-    axes[1].set_xlabel("time [s]")
-    for ax in axes:
-        ax.grid(alpha=0.3)
-        ax.legend(loc="upper right", fontsize=8, ncol=2)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    return fig
+    return _finish_stacked(fig, axes, title, ncol=2)
 
 
 def human_figure(logs: dict[str, np.ndarray], title: str = ""):
@@ -72,10 +65,15 @@ def human_figure(logs: dict[str, np.ndarray], title: str = ""):
                      label=f"$x_{{r,{i + 1}}} - x_{{d,{i + 1}}}$")
     axes[0].set_ylabel("human force $f_e$ [N]")
     axes[1].set_ylabel("admittance offset [m]")
-    axes[1].set_xlabel("time [s]")
+    return _finish_stacked(fig, axes, title)
+
+
+def _finish_stacked(fig, axes, title: str, ncol: int = 1):
+    """Time axis, grid and legends for figures of panels stacked over one time axis."""
+    axes[-1].set_xlabel("time [s]")
     for ax in axes:
         ax.grid(alpha=0.3)
-        ax.legend(loc="upper right", fontsize=8)
+        ax.legend(loc="upper right", fontsize=8, ncol=ncol)
     if title:
         fig.suptitle(title)
     fig.tight_layout()
