@@ -254,13 +254,13 @@ def simulate(
     if safety.monitor:
         simulator.set_monitor(run_monitor)
     failure = None
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     try:
         simulator.Initialize()
         simulator.AdvanceTo(duration)
     except RUN_FAILURES as err:  # the logs up to here are kept; the summary says what happened
         failure = run_monitor.describe(context, err)
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
     logs = collect_logs(built, context)
     scored = finite_prefix(logs) if failure else logs
     summary = summarize(scenario, built.controller_name, scored, duration)
@@ -270,6 +270,7 @@ def simulate(
         steps=int(simulator.get_num_steps_taken()),
         derivative_evaluations=int(simulator.get_integrator().get_num_derivative_evaluations()),
         wall_s=round(wall, 3),
+        cpu_s=round(cpu, 3),  # this process's CPU seconds: steadier than wall_s on a shared machine
         status="failed" if failure else "ok",
         simulated_s=float(context.get_time()),
         preflight=report.as_dict() if report else None,

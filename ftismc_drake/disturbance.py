@@ -35,6 +35,9 @@ class LumpedDisturbance(LeafSystem):
         self._n = num_velocities
         self._joints = tuple(int(j) for j in joints)
         self.scale = float(scale)
+        # -scale F(q) = pattern * (scale f), pattern = -1 at joint i, +1 at joint j (eq 35).
+        self._pattern = np.zeros(num_velocities)
+        self._pattern[self._joints[0]], self._pattern[self._joints[1]] = -1.0, 1.0
         self._state = self.DeclareVectorInputPort("plant_state", 2 * num_velocities)
         self.DeclareVectorOutputPort(
             "generalized_force", num_velocities, self._calc,
@@ -49,10 +52,7 @@ class LumpedDisturbance(LeafSystem):
         return tau
 
     def _calc(self, context: Context, output: BasicVector) -> None:
-        # Evaluated at every derivative evaluation: scalar math, written in place.
-        i, j = self._joints
+        # Evaluated at every derivative evaluation: scalar math and one vector write.
         x = self._state.Eval(context)
-        f = self.scale * eq35_f(x[i], x[j])
-        y = output.get_mutable_value()
-        y[:] = 0.0
-        y[i], y[j] = -f, f
+        i, j = self._joints
+        output.SetFromVector(self._pattern * (self.scale * eq35_f(x[i], x[j])))

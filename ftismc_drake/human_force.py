@@ -63,6 +63,9 @@ class HumanForce(LeafSystem):
         self._zero3 = np.zeros(3)
         self._force.F_Bq_W = SpatialForce(self._zero3, self._zero3)
         self._forces = [self._force]
+        # The last profile value each output was built for (values depend on p only).
+        self._task_p, self._task_f = 0.0, self.amplitudes * 0.0
+        self._spatial_p = 0.0
         d = self.amplitudes.size
         time = {self.time_ticket()}
         self.DeclareVectorOutputPort("task_force", d, self._calc_task, prerequisites_of_calc=time)
@@ -81,9 +84,15 @@ class HumanForce(LeafSystem):
         return self.amplitudes * self._profile(t)
 
     def _calc_task(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self.evaluate(context.get_time()))
+        p = self._profile(context.get_time())
+        if p != self._task_p:  # the profile is constant for 28 of the paper's 30 s
+            self._task_p, self._task_f = p, self.amplitudes * p
+        output.SetFromVector(self._task_f)
 
     def _calc_spatial(self, context: Context, output) -> None:
-        # S^T (a p) = (S^T a) p: the same force, one small product instead of two.
-        self._force.F_Bq_W = SpatialForce(self._zero3, self._ST_a * self._profile(context.get_time()))
+        p = self._profile(context.get_time())
+        if p != self._spatial_p:
+            # S^T (a p) = (S^T a) p: the same force from one small product.
+            self._spatial_p = p
+            self._force.F_Bq_W = SpatialForce(self._zero3, self._ST_a * p)
         output.set_value(self._forces)

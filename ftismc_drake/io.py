@@ -35,7 +35,7 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
 
 
 # Summary fields that measure the machine rather than the result (see `write_summary`).
-VOLATILE_SUMMARY_KEYS = ("wall_s",)
+VOLATILE_SUMMARY_KEYS = ("wall_s", "cpu_s")
 
 
 def _plain(obj):

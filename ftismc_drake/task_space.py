@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import pydrake.math as drake_math
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, JacobianWrtVariable
@@ -78,7 +79,7 @@ class TaskState:
     @property
     def Xi_inv(self) -> np.ndarray:
         if self._Xi_inv is None:
-            self._Xi_inv = np.linalg.inv(self.Xi)
+            self._Xi_inv = drake_math.inv(self.Xi)
         return self._Xi_inv
 
     @classmethod
@@ -87,6 +88,15 @@ class TaskState:
         zd, zn = np.zeros(d), np.zeros(n)
         return cls(x=zd, xdot=zd, J=np.zeros((d, n)), Jdot_v=zd, Xi=np.eye(d), Gamma=zd,
                    null_projector=np.zeros((n, n)), tau_g=zn, q=zn, v=zn, M=np.eye(n))
+
+
+def _as_slice(rows: list[int]) -> slice | list[int]:
+    """rows as a slice when they are evenly spaced and increasing (x,z -> 0:3:2): a slice is a
+    view, a list of indices copies, and the Jacobian's rows are picked at every evaluation."""
+    step = rows[1] - rows[0] if len(rows) > 1 else 1
+    if step > 0 and rows == list(range(rows[0], rows[-1] + 1, step)):
+        return slice(rows[0], rows[-1] + 1, step)
+    return rows
 
 
 class TaskKinematics:
@@ -102,7 +112,7 @@ class TaskKinematics:
         self._frame: Frame = plant.GetFrameByName(task.frame)
         self._point = np.asarray(task.point, dtype=float).reshape(3, 1)
         self._S = task.selector()
-        self._rows = [AXIS_INDEX[a] for a in task.axes]
+        self._rows = _as_slice([AXIS_INDEX[a] for a in task.axes])
         self._origin = np.asarray(task.origin, dtype=float)
         self._scratch = plant.CreateDefaultContext()
         self._world = plant.world_frame()
@@ -137,8 +147,8 @@ class TaskKinematics:
         once and keeps the numpy work to a handful of calls.
         """
         plant, ctx, rows, n = self.plant, self._scratch, self._rows, self._n
-        qv = np.asarray(qv, dtype=float)
-        q, v = qv[:n].copy(), qv[n:].copy()
+        qv = np.array(qv, dtype=float)  # a copy: q and v below are views of it
+        q, v = qv[:n], qv[n:]
         plant.SetPositionsAndVelocities(ctx, qv)
         world, frame, point = self._world, self._frame, self._point
         J = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, frame, point, world, world)[rows]
@@ -147,21 +157,26 @@ class TaskKinematics:
         )[rows, 0]
         M = plant.CalcMassMatrix(ctx)
         tau_g = plant.CalcGravityGeneralizedForces(ctx)
-        # One factorisation of M serves both Xi and Gamma: solve M [A | b] = [J^T | Cv - tau_g].
+        # One inversion of M serves both Xi and Gamma: M^-1 [J^T | Cv - tau_g]. Drake's (Eigen)
+        # inverse: numpy's solve and inv cost several times more on these small matrices.
         rhs = np.empty((n, J.shape[0] + 1))
         rhs[:, :-1] = J.T
         rhs[:, -1] = plant.CalcBiasTerm(ctx) - tau_g
-        sol = np.linalg.solve(M, rhs)
+        sol = drake_math.inv(M) @ rhs
         Minv_JT = sol[:, :-1]
         Xi = J @ Minv_JT
         Gamma = Jdot_v - J @ sol[:, -1]
+        Xi_inv = None
         if self._redundant:
-            Jbar = np.linalg.solve(Xi, Minv_JT.T).T  # M^-1 J^T Xi^-1
+            Xi_inv = drake_math.inv(Xi)
+            Jbar = Minv_JT @ Xi_inv  # M^-1 J^T Xi^-1 (Xi is symmetric)
             null_projector = np.eye(n) - J.T @ Jbar.T
         else:
             null_projector = self._no_null
         x = plant.CalcPointsPositions(ctx, frame, point, world)[rows, 0] - self._origin
-        return TaskState(x, J @ v, J, Jdot_v, Xi, Gamma, null_projector, tau_g, q, v, M)
+        ts = TaskState(x, J @ v, J, Jdot_v, Xi, Gamma, null_projector, tau_g, q, v, M)
+        ts._Xi_inv = Xi_inv
+        return ts
 
 
 class TaskSpaceModel(LeafSystem):

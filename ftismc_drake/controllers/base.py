@@ -51,7 +51,13 @@ class Execution:
 
 
 class Tracking(NamedTuple):
-    """The tracking error of one instant: e = x - x_r and its derivatives' known parts."""
+    """The tracking error of one instant: e = x - x_r and its derivatives' known parts (arrays,
+    one entry per task axis).
+
+    The shipped laws are elementwise except for Xi and Xi^-1, so they run axis by axis on Python
+    floats (`per_axis` over `.tolist()`s), which costs far less than numpy on two- or
+    three-element arrays at every derivative evaluation.
+    """
 
     ts: TaskState
     e: np.ndarray
@@ -59,6 +65,11 @@ class Tracking(NamedTuple):
     x_r: np.ndarray
     xdot_r: np.ndarray
     xddot_r: np.ndarray
+
+
+def per_axis(fn: Callable[..., float], *columns) -> np.ndarray:
+    """np.array([fn(a_0, b_0, ...), fn(a_1, b_1, ...), ...]): an elementwise law over the axes."""
+    return np.array(list(map(fn, *columns)))
 
 
 class TaskSpaceLaw(LeafSystem):

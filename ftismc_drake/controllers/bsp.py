@@ -8,7 +8,7 @@ from pydrake.systems.framework import Context
 
 from ..switching import sig, sig_c1, sig_c1_derivative
 from ..validation import require_greater, require_open_interval, require_positive
-from .base import NominalController
+from .base import NominalController, per_axis
 
 
 @dataclass
@@ -44,6 +44,22 @@ class BspGains:
         )
 
 
+def backstepping_rhs(g: BspGains, s1, s1_dot, xdot, xdot_r, xddot_r, Gamma):
+    """Xi u0 of eq 30 (erratum 8), elementwise over the task axes (floats or arrays):
+
+    alpha_s = -(l1 s1 + l2 [s1]^a + l3 [s1]^b) + xdot_r,  s2 = xdot - alpha_s,
+    Xi u0 = -Gamma + alpha_s_dot - l1 s2 - l2 [s2]^a - l3 [s2]^b,
+    with [s1]^a in alpha_s replaced by its C1 extension inside the singularity band.
+    """
+    a, b, delta = g.alpha, g.beta, g.singularity_band
+    alpha_s = -(g.lambda1 * s1 + g.lambda2 * sig_c1(s1, a, delta) + g.lambda3 * sig(s1, b)) + xdot_r
+    # d[s1]^b/ds1 = b |s1|^(b-1) is regular for b > 1; the alpha part uses the C1 extension.
+    slope = g.lambda1 + g.lambda2 * sig_c1_derivative(s1, a, delta) + g.lambda3 * b * abs(s1) ** (b - 1)
+    alpha_s_dot = -slope * s1_dot + xddot_r
+    s2 = xdot - alpha_s
+    return -Gamma + alpha_s_dot - g.lambda1 * s2 - g.lambda2 * sig(s2, a) - g.lambda3 * sig(s2, b)
+
+
 class FixedTimeBackstepping(NominalController):
     """s1 = x - x_r, alpha_s = -(l1 s1 + l2 [s1]^a + l3 [s1]^b) + xdot_r, s2 = xdot - alpha_s,
     u0 = Xi^-1 (-Gamma + alpha_s_dot - l1 s2 - l2 [s2]^a - l3 [s2]^b)   (eq 30, erratum 8).
@@ -55,12 +71,6 @@ class FixedTimeBackstepping(NominalController):
 
     def task_force(self, context: Context) -> np.ndarray:
         g, tr = self.gains, self._tracking(context)
-        s1, s1_dot = tr.e, tr.edot
-        a, b, delta = g.alpha, g.beta, g.singularity_band
-        alpha_s = -(g.lambda1 * s1 + g.lambda2 * sig_c1(s1, a, delta) + g.lambda3 * sig(s1, b)) + tr.xdot_r
-        # d[s1]^b/ds1 = b |s1|^(b-1) is regular for b > 1; the alpha part uses the C1 extension.
-        slope = g.lambda1 + g.lambda2 * sig_c1_derivative(s1, a, delta) + g.lambda3 * b * np.abs(s1) ** (b - 1)
-        alpha_s_dot = -slope * s1_dot + tr.xddot_r
-        s2 = tr.ts.xdot - alpha_s
-        rhs = -tr.ts.Gamma + alpha_s_dot - g.lambda1 * s2 - g.lambda2 * sig(s2, a) - g.lambda3 * sig(s2, b)
+        rhs = per_axis(lambda *axis: backstepping_rhs(g, *axis),
+                       *(a.tolist() for a in (tr.e, tr.edot, tr.ts.xdot, tr.xdot_r, tr.xddot_r, tr.ts.Gamma)))
         return tr.ts.Xi_inv @ rhs  # eq 30

@@ -7,7 +7,7 @@ import numpy as np
 from pydrake.systems.framework import Context
 
 from ..validation import require_positive
-from .base import NominalController
+from .base import NominalController, per_axis
 
 
 @dataclass
@@ -35,5 +35,7 @@ class TaskCtc(NominalController):
 
     def task_force(self, context: Context) -> np.ndarray:
         g, tr = self.gains, self._tracking(context)
-        a = tr.xddot_r - tr.ts.Gamma - g.kd * tr.edot - g.kp * tr.e
+        kp, kd = g.kp, g.kd
+        a = per_axis(lambda xddot_r, gamma, e, edot: xddot_r - gamma - kd * edot - kp * e,
+                     tr.xddot_r.tolist(), tr.ts.Gamma.tolist(), tr.e.tolist(), tr.edot.tolist())
         return tr.ts.Xi_inv @ a

@@ -18,7 +18,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, DiscreteValues, ValueProducer
 
-from ..switching import SWITCHING_KINDS, sig, switch
+from ..switching import SWITCHING_KINDS, sig, sign, switch
 from ..validation import (
     require_choice,
     require_greater,
@@ -26,7 +26,7 @@ from ..validation import (
     require_open_interval,
     require_positive,
 )
-from .base import Execution, TaskSpaceLaw
+from .base import Execution, TaskSpaceLaw, per_axis
 from .surfaces import SurfaceGains, make_surface
 
 
@@ -137,8 +137,8 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
             "layer_terms",
             ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc_terms),
             prerequisites_of_calc=deps,
-        ).cache_index()
-        terms_ticket = {self.cache_entry_ticket(self._terms)}
+        )
+        terms_ticket = {self._terms.ticket()}
         self._declare_task_force(lambda c: self._eval_terms(c).u, terms_ticket)
         self.DeclareVectorOutputPort(
             "sliding_variable", d, lambda c, out: out.SetFromVector(self._eval_terms(c).sigma),
@@ -152,10 +152,10 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
         self._declare_integrand(lambda c: self._eval_terms(c).z_dot, terms_ticket)
 
     def _eval_terms(self, context: Context) -> LayerTerms:
-        return self.get_cache_entry(self._terms).Eval(context)
+        return self._terms.Eval(context)
 
     def _surface_value(self, tr) -> np.ndarray:
-        return self._surface.value(tr.e, tr.edot)
+        return per_axis(self._surface.value, tr.e.tolist(), tr.edot.tolist())
 
     def _capture_s0(self, context: Context, discrete_state: DiscreteValues) -> None:
         discrete_state.get_mutable_vector(self._s0_group).SetFromVector(
@@ -172,22 +172,24 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
 
     def _calc_terms(self, context: Context, value: AbstractValue) -> None:
         tr = self._tracking(context)
-        ts, d = tr.ts, self._d
+        ts, d, surface = tr.ts, self._d, self._surface
+        e, edot = tr.e.tolist(), tr.edot.tolist()
         u0 = self._u0_port.Eval(context)
-        z = self._integral(context)
-        s = self._surface.value(tr.e, tr.edot)
-        sigma = s - self.s0(context) - z[:d]
+        z = self._integral(context).tolist()
+        s = list(map(surface.value, e, edot))
+        sigma = [si - s0i - zi for si, s0i, zi in zip(s, self.s0(context).tolist(), z)]
         # eq 17: u = u0 + Xi^-1 (-(rho + eps) sw(sigma) - reach(sigma)).
-        u = u0 + ts.Xi_inv @ self._switching_accel(sigma, z[d:])
-        eddot_nominal = ts.Xi @ u0 + ts.Gamma - tr.xddot_r
-        z_dot = self._surface.nominal_rate(tr.e, tr.edot, eddot_nominal)  # eq 14 / eq 25
+        u = u0 + ts.Xi_inv @ per_axis(self._switching_accel, sigma, z[d:] or [0.0] * d)
+        eddot_nominal = (ts.Xi @ u0 + ts.Gamma - tr.xddot_r).tolist()
+        z_dot = list(map(surface.nominal_rate, e, edot, eddot_nominal))  # eq 14 / eq 25
         if self._sta:
-            z_dot = np.concatenate([z_dot, -self.switching.st_k2 * np.sign(sigma)])
-        value.set_value(LayerTerms(s, sigma, u, z_dot))
+            k2 = self.switching.st_k2
+            z_dot += [-k2 * sign(si) for si in sigma]
+        value.set_value(LayerTerms(np.array(s), np.array(sigma), u, np.array(z_dot)))
 
-    def _switching_accel(self, sigma: np.ndarray, w: np.ndarray) -> np.ndarray:
-        """The task acceleration -(rho+eps) sw(sigma) - reach(sigma) of eq 17 (before Xi^-1);
-        w is the super-twisting state (empty otherwise)."""
+    def _switching_accel(self, sigma: float, w: float) -> float:
+        """The task acceleration -(rho+eps) sw(sigma) - reach(sigma) of eq 17 (before Xi^-1),
+        on one axis; w is that axis's super-twisting state (unused otherwise)."""
         sw, r = self.switching, self.reaching
         if self.surface_kind == "linear":
             reach = r.linear_k * sigma

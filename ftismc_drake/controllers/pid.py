@@ -7,7 +7,7 @@ import numpy as np
 from pydrake.systems.framework import Context
 
 from ..validation import require_nonnegative, require_positive
-from .base import Execution, NominalController
+from .base import Execution, NominalController, per_axis
 
 
 @dataclass
@@ -39,4 +39,6 @@ class TaskPid(NominalController):
 
     def task_force(self, context: Context) -> np.ndarray:
         g, tr = self.gains, self._tracking(context)
-        return -(g.kp * tr.e + g.kd * tr.edot + g.ki * self._integral(context))
+        kp, kd, ki = g.kp, g.kd, g.ki
+        return per_axis(lambda e, edot, z: -(kp * e + kd * edot + ki * z),
+                        tr.e.tolist(), tr.edot.tolist(), self._integral(context).tolist())

@@ -62,8 +62,13 @@ class SurfaceGains:
         return 1.0 / (self.k5 * (1.0 - self.m)) + 1.0 / (self.k6 * (self.n - 1.0))
 
 
+def _at_least(x, floor: float):
+    return max(x, floor) if isinstance(x, float) else np.maximum(x, floor)
+
+
 class Surface:
-    """Interface: value(e, edot), nominal_rate(e, edot, eddot_nom), gain(e, edot)."""
+    """Interface: value(e, edot), nominal_rate(e, edot, eddot_nom), gain(e, edot), each
+    elementwise over the task axes, on floats (the layer's per-axis hot path) or arrays."""
 
     def value(self, e: np.ndarray, edot: np.ndarray) -> np.ndarray:
         raise NotImplementedError
@@ -72,7 +77,7 @@ class Surface:
         raise NotImplementedError
 
     def gain(self, e: np.ndarray, edot: np.ndarray) -> np.ndarray:
-        return np.ones_like(e)
+        return 1.0 if isinstance(e, float) else np.ones_like(e)
 
 
 class LinearSurface(Surface):
@@ -100,7 +105,7 @@ class FixedTimeSurface(Surface):
 
     def nominal_rate(self, e, edot, eddot):
         g = self.g
-        floored = np.maximum(np.abs(e), g.singular_floor)
+        floored = _at_least(abs(e), g.singular_floor)
         return eddot + (g.k1 * sig_derivative(floored, g.alpha) + g.k2 * sig_derivative(e, g.beta)) * edot
 
 
@@ -121,11 +126,11 @@ class NonsingularSurface(Surface):
     def gain(self, e, edot):
         # T1 of eq 26; 1/m - 1 > 0, so it is finite everywhere and zero where edot = -k6 [e]^n.
         m = self.g.m
-        return (self._scale / m) * np.abs(self._inner(e, edot)) ** (1.0 / m - 1.0)
+        return (self._scale / m) * abs(self._inner(e, edot)) ** (1.0 / m - 1.0)
 
     def nominal_rate(self, e, edot, eddot):
         g = self.g
-        T2 = g.k6 * g.n * np.abs(e) ** (g.n - 1.0) * edot  # eq 26
+        T2 = g.k6 * g.n * abs(e) ** (g.n - 1.0) * edot  # eq 26
         return edot + self.gain(e, edot) * (eddot + T2)  # integrand of eq 25, parenthesis as eq 24
 
 
