@@ -4,8 +4,8 @@ Usage:  python analysis/sensitivity.py [--out results/sensitivity] [--baseline r
             [--duration T] [--workers N]
 
 One parameter is changed at a time from the paper's scenario (paper.yaml):
-  a_i        human-force amplitudes (eq 36): 0, 2.5 N, and pushes in other directions,
-             (-10, -10) and (10, -10) N; larger pushes towards +x2 take the reference out of the
+  a_i        human-force amplitudes a_1/a_2 (eq 36; baseline 5/5 N): 0/0, 2.5/2.5 N, and pushes
+             in other directions, -10/-10 and 10/-10 N; larger pushes towards +x2 take the reference out of the
              workspace (the preflight check rejects them), so they are not in the grid;
   rho        switching gain of Assumption 1: 20 (below the measured max |Psi| = 34.6 m/s^2,
              so Assumption 1 fails) and 80 m/s^2 (baseline 40);
@@ -64,10 +64,10 @@ class Variant:
 
 
 VARIANTS = (
-    Variant("a_i", "0, 0 N", "human: {amplitudes: [0.0, 0.0]}", TABLE1_CONTROLLERS),
-    Variant("a_i", "2.5, 2.5 N", "human: {amplitudes: [2.5, 2.5]}", TABLE1_CONTROLLERS),
-    Variant("a_i", "-10, -10 N", "human: {amplitudes: [-10.0, -10.0]}", TABLE1_CONTROLLERS),
-    Variant("a_i", "10, -10 N", "human: {amplitudes: [10.0, -10.0]}", TABLE1_CONTROLLERS),
+    Variant("a_i", "0/0 N", "human: {amplitudes: [0.0, 0.0]}", TABLE1_CONTROLLERS),
+    Variant("a_i", "2.5/2.5 N", "human: {amplitudes: [2.5, 2.5]}", TABLE1_CONTROLLERS),
+    Variant("a_i", "-10/-10 N", "human: {amplitudes: [-10.0, -10.0]}", TABLE1_CONTROLLERS),
+    Variant("a_i", "10/-10 N", "human: {amplitudes: [10.0, -10.0]}", TABLE1_CONTROLLERS),
     Variant("rho", "20", "gains: {switching: {rho: 20.0}}", ISMC),
     Variant("rho", "80", "gains: {switching: {rho: 80.0}}", ISMC),
     Variant("ctc gains", "100/20", "gains: {ctc: {kp: 100.0, kd: 20.0}}", ("ctc", "ismc_ctc")),
@@ -75,7 +75,7 @@ VARIANTS = (
     Variant("switching", "saturation", "gains: {switching: {kind: saturation}}", ISMC),
     Variant("switching", "super_twisting", "gains: {switching: {kind: super_twisting}}", ISMC),
 )
-BASELINE_LABELS = {"a_i": "5, 5 N", "rho": "40", "ctc gains": "400/40", "switching": "sign"}
+BASELINE_LABELS = {"a_i": "5/5 N", "rho": "40", "ctc gains": "400/40", "switching": "sign"}
 WINDOWS = (0.0, 0.5, 1.0, 2.0, 5.0)
 
 
