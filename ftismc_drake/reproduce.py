@@ -25,7 +25,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .controllers import TABLE1_CONTROLLERS
-from .io import atomic_write_text, write_json, write_npz
+from .io import atomic_write_bytes, atomic_write_text, write_json, write_npz, write_summary
 from .parallel import run_jobs
 from .scenario import Scenario, dump_scenario
 
@@ -93,14 +93,20 @@ def run_controller(scenario_yaml: str, controller: str, folder: str) -> dict:
     from .builder import simulate
 
     scenario = yaml_load_typed(schema=Scenario, data=scenario_yaml)
-    folder_path = Path(folder)
+    digest = scenario_digest(scenario_yaml)
+    summary_path = Path(folder) / "summary.json"
     # Remove the old summary first: a log.npz of this run next to a summary of an earlier
-    # scenario would otherwise pass as complete if the run is interrupted in between.
-    (folder_path / "summary.json").unlink(missing_ok=True)
+    # scenario would otherwise pass as complete if the run is interrupted in between. A summary
+    # of this same scenario (a --force rerun) is put back once the new log is in place, so that
+    # write_summary can keep the file byte-identical when the results are (docs/robustness.md).
+    previous = summary_path.read_bytes() if load_cached_summary(folder, digest) is not None else None
+    summary_path.unlink(missing_ok=True)
     result = simulate(scenario, controller)
-    write_npz(folder_path / "log.npz", result.logs)
-    summary = dict(result.summary, scenario_sha256=scenario_digest(scenario_yaml))
-    write_json(folder_path / "summary.json", summary)
+    write_npz(Path(folder) / "log.npz", result.logs)
+    if previous:
+        atomic_write_bytes(summary_path, previous)
+    summary = dict(result.summary, scenario_sha256=digest)
+    write_summary(summary_path, summary)
     return summary
 
 
@@ -349,8 +355,8 @@ def run_study(
     def on_done(i: int, summary: dict) -> None:
         done[0] += 1
         rmse = ", ".join(f"{v:.3e}" for v in summary["rmse"])
-        say(f"[{done[0]}/{len(pending)}] {pending[i]}: rmse [{rmse}] m, run {summary['wall_s']:.1f} s, "
-            f"elapsed {time.perf_counter() - start:.1f} s")
+        say(f"[{done[0]}/{len(pending)}] {pending[i]}: rmse [{rmse}] m, "
+            f"run {summary.get('wall_s', float('nan')):.1f} s, elapsed {time.perf_counter() - start:.1f} s")
 
     jobs = [(text, name, str(run_dir(out, name))) for name in pending]
     for name, summary in zip(pending, run_jobs(run_controller, jobs, workers=workers, on_done=on_done)):

@@ -84,6 +84,15 @@ def test_rerun_reuses_saved_runs_and_rewrites_identical_table(study, capsys):
     assert {n: (study / "runs" / n / "log.npz").stat().st_mtime_ns for n in TABLE1_CONTROLLERS} == stamps
 
 
+def test_forced_rerun_gives_identical_results(study, capsys):
+    summary = (study / "runs" / "pid" / "summary.json").read_bytes()
+    table = (study / "table1.csv").read_bytes()
+    assert _reproduce(study, "--force", "--no-figures") == 0
+    assert "[reused]" not in capsys.readouterr().out
+    assert (study / "runs" / "pid" / "summary.json").read_bytes() == summary
+    assert (study / "table1.csv").read_bytes() == table
+
+
 def test_a_changed_scenario_reruns_only_what_it_asks_for(study, tmp_path, capsys):
     # A stale run (other scenario hash) is rerun; a missing one is run; nothing is reused wrongly.
     import shutil
