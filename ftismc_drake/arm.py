@@ -49,3 +49,13 @@ def make_model_plant(model: str, *, mass_scale: float = 1.0, length_scale: float
     add_arm(plant, model, mass_scale=mass_scale, length_scale=length_scale)
     plant.Finalize()
     return plant
+
+
+def moving_mass(plant: MultibodyPlant) -> float:
+    """Mass of the bodies some joint moves (the arm without its fixed base), kg; finalised plant.
+
+    The reference a payload is given against in the mismatch study ("% of the arm's mass").
+    """
+    joints = [i for i in plant.GetJointIndices() if plant.get_joint(i).num_velocities() > 0]
+    bodies = plant.GetBodiesKinematicallyAffectedBy(joints) if joints else []
+    return float(sum(plant.get_body(b).default_mass() for b in bodies))

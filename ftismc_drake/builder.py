@@ -120,15 +120,19 @@ def build_diagram(
     )
     task = task_selection(scenario, plant)
     kin = TaskKinematics(plant, task)
+    # The controller measures x from where its own model puts the initial end effector, as a
+    # robot computes it from its encoders (docs/arms.md, "Model mismatch"); the same task
+    # unless the model's lengths are wrong.
+    model_task = task_selection(scenario, model_plant)
     execution = execution_of(scenario)
     q_posture = np.asarray(scenario.gains.posture.q_posture or a.q0, dtype=float)
 
     gains = effective_gains(scenario)
     if isinstance(controller, str):
         name = controller
-        ctrl = make_controller(name, gains, model_plant, task, execution, q_posture)
+        ctrl = make_controller(name, gains, model_plant, model_task, execution, q_posture)
     else:
-        ctrl = controller(gains, model_plant, task, execution, q_posture)
+        ctrl = controller(gains, model_plant, model_task, execution, q_posture)
         name = ctrl.get_name()
     builder.AddNamedSystem("controller", ctrl)
 

@@ -1,0 +1,304 @@
+"""Tracking error against model mismatch, and the Table 1 controllers on the other arms.
+
+Usage:  python analysis/mismatch_study.py [--scenario seven_link.yaml] [--out results/mismatch]
+            [--duration T] [--workers N] [--skip-arms] [--skip-mismatch]
+
+Part 1, arms: the six controllers of Table 1 on scenarios/three_link.yaml and seven_link.yaml as
+  shipped. Writes DIR/arms.csv and DIR/arms.md.
+Part 2, mismatch: ctc, ismc_bsp and ftismc_bsp on --scenario (default seven_link.yaml), one
+  kind of mismatch at a time (scenario.MismatchConfig), the controllers' gains unchanged:
+    payload   a point mass at the flange of the simulated arm only, in % of the arm's moving
+              mass (arm.moving_mass: 14.2 kg for seven_link): 5, 10, 20, 40 %;
+    mass      every mass and inertia of the controller's model off by -30, -15, +15, +30 %;
+    length    every length of the controller's model off by -10, -5, +5, +10 % (its
+              kinematics as well as its dynamics);
+    friction  viscous friction on every joint of the simulated arm only: 0.05, 0.1, 0.2,
+              0.5 N m s/rad.
+  The score is the RMSE of |x - x_r| after metrics.rmse_after (1 s: the transient is excluded),
+  x from the true arm. For length errors the error the controller itself sees (x from its
+  model's kinematics) is given as well: a wrong length puts the true flange where no feedback
+  on the model's kinematics can see it. Writes DIR/mismatch.csv, DIR/mismatch.md and
+  DIR/mismatch.png.
+
+Each run is saved as DIR/<part>/<case>/runs/<controller>/ by `reproduce.run_controller`, keyed
+by the scenario's hash, so a rerun reuses every finished run and simulates only what is missing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections import namedtuple
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.yaml import yaml_load_typed
+
+from ftismc_drake.arm import make_model_plant, moving_mass
+from ftismc_drake.builder import task_selection
+from ftismc_drake.controllers import TABLE1_CONTROLLERS
+from ftismc_drake.io import atomic_write_text, save_figure
+from ftismc_drake.metrics import rmse_after
+from ftismc_drake.parallel import run_jobs
+from ftismc_drake.reproduce import csv_text, load_cached_summary, load_logs, run_controller, run_dir, scenario_digest
+from ftismc_drake.scenario import Scenario, dump_scenario, load_scenario
+from ftismc_drake.task_space import TaskKinematics
+
+ARMS = ("three_link.yaml", "seven_link.yaml")
+MISMATCH_CONTROLLERS = ("ctc", "ismc_bsp", "ftismc_bsp")
+
+
+@dataclass(frozen=True)
+class Kind:
+    """One kind of mismatch: its label, the unit of its size, the sizes studied."""
+
+    name: str
+    label: str
+    unit: str
+    sizes: tuple[float, ...]
+
+    def override(self, size: float, arm_mass: float, num_joints: int) -> str:
+        """The scenario YAML that sets this mismatch to `size` (and nothing else)."""
+        if self.name == "payload":
+            return f"mismatch: {{payload_kg: {arm_mass * size / 100.0!r}}}"
+        if self.name == "mass":
+            return f"mismatch: {{mass_error_percent: {size!r}}}"
+        if self.name == "length":
+            return f"mismatch: {{length_error_percent: {size!r}}}"
+        return f"mismatch: {{joint_friction: {[float(size)] * num_joints!r}}}"
+
+
+KINDS = (
+    Kind("payload", "payload at the flange (simulated arm only)", "% of arm mass", (5.0, 10.0, 20.0, 40.0)),
+    Kind("mass", "mass error of the controller's model", "%", (-30.0, -15.0, 15.0, 30.0)),
+    Kind("length", "length error of the controller's model", "%", (-10.0, -5.0, 5.0, 10.0)),
+    Kind("friction", "unmodelled viscous joint friction", "N m s/rad", (0.05, 0.1, 0.2, 0.5)),
+)
+
+
+# One scenario to run: its key, the folder its runs are saved under, its YAML text and the
+# controllers it needs.
+Case = namedtuple("Case", "key folder text controllers")
+
+
+def with_duration(scenario: Scenario, duration: float | None) -> Scenario:
+    if duration is None:
+        return scenario
+    return yaml_load_typed(schema=Scenario, data=f"duration: {float(duration)!r}", defaults=scenario)
+
+
+def arm_cases(out: Path, duration: float | None) -> list[Case]:
+    cases = []
+    for file in ARMS:
+        s = with_duration(load_scenario(file), duration)
+        cases.append(Case(f"arm={s.name}", out / "arms" / s.name, dump_scenario(s), TABLE1_CONTROLLERS))
+    return cases
+
+
+def mismatch_cases(base: Scenario, out: Path) -> tuple[list[Case], dict[str, tuple[str, float]]]:
+    """The baseline and one case per (kind, size); also each case's (kind, size)."""
+    plant = make_model_plant(base.arm.model)
+    arm_mass, n = moving_mass(plant), plant.num_velocities()
+    cases = [Case("none=0", out / "mismatch" / "none", dump_scenario(base), MISMATCH_CONTROLLERS)]
+    labels = {"none=0": ("none", 0.0)}
+    for kind in KINDS:
+        for size in kind.sizes:
+            key = f"{kind.name}={size:g}"
+            s = yaml_load_typed(schema=Scenario, data=kind.override(size, arm_mass, n), defaults=base)
+            cases.append(Case(key, out / "mismatch" / key, dump_scenario(s), MISMATCH_CONTROLLERS))
+            labels[key] = (kind.name, size)
+    return cases, labels
+
+
+def run_cases(cases: list[Case], workers: int | None, start: float) -> dict[str, dict[str, tuple[Path, dict]]]:
+    """Runs what is not saved yet; returns, per case and controller, the run's folder and summary.
+
+    Cases with the same scenario text (the shipped seven_link arm and the no-mismatch baseline)
+    share their runs.
+    """
+    found: dict[str, dict[str, tuple[Path, dict]]] = {c.key: {} for c in cases}
+    pending: dict[tuple[str, str], tuple[str, Path]] = {}  # (text, controller) -> (case key, folder)
+    waiting: list[tuple[Case, str]] = []
+    for case in cases:
+        digest = scenario_digest(case.text)
+        twins = [c.folder for c in cases if c.text == case.text]
+        for name in case.controllers:
+            saved = ((run_dir(f, name), load_cached_summary(run_dir(f, name), digest)) for f in twins)
+            hit = next(((folder, s) for folder, s in saved if s is not None), None)
+            if hit is not None:
+                found[case.key][name] = hit
+                continue
+            pending.setdefault((case.text, name), (case.key, run_dir(case.folder, name)))
+            waiting.append((case, name))
+    jobs = [(text, name, str(folder)) for (text, name), (_, folder) in pending.items()]
+    print(f"{len(jobs)} runs to do, {sum(map(len, found.values()))} reused", flush=True)
+    done = [0]
+
+    def on_done(i: int, summary: dict) -> None:
+        done[0] += 1
+        text, name, _ = jobs[i]
+        print(f"[{done[0]}/{len(jobs)}] {pending[(text, name)][0]} {name}: {summary.get('status', 'ok')}, "
+              f"rmse after 1 s {rmse_norm(summary):.3e} m, run {summary['wall_s']:.0f} s, "
+              f"elapsed {time.perf_counter() - start:.0f} s", flush=True)
+
+    results = run_jobs(run_controller, jobs, workers=workers, on_done=on_done)
+    by_job = {(text, name): (Path(folder), r) for (text, name, folder), r in zip(jobs, results)}
+    for case, name in waiting:
+        found[case.key][name] = by_job[(case.text, name)]
+    return found
+
+
+def rmse_norm(summary: dict) -> float:
+    """RMSE of |x - x_r| over the scoring window: sqrt of the sum of the per-axis squares."""
+    return float(np.sqrt(np.sum(np.square(summary["rmse_windowed"]))))
+
+
+def model_frame_rmse(case: Case, folder: Path) -> float:
+    """RMSE of |x_model - x_r| after the window start, x_model from the controller's kinematics."""
+    s = yaml_load_typed(schema=Scenario, data=case.text)
+    mm = s.mismatch
+    plant = make_model_plant(s.arm.model, mass_scale=1.0 + mm.mass_error_percent / 100.0,
+                             length_scale=1.0 + mm.length_error_percent / 100.0)
+    kin = TaskKinematics(plant, task_selection(s, plant))
+    logs = load_logs(folder)
+    keep = logs["t"] >= s.metrics.rmse_after
+    x = np.column_stack([kin.position(q) for q in logs["q"][:, keep].T])
+    e = x - logs["x_r"][:, keep]
+    return float(np.sqrt(np.sum(np.square(rmse_after(logs["t"][keep], e, s.metrics.rmse_after)))))
+
+
+def summary_row(summary: dict) -> dict:
+    psi = summary.get("max_abs_psi") or [np.nan]
+    return {
+        "rmse_after_1s": rmse_norm(summary),
+        "rmse_axes": " ".join(f"{v:.4e}" for v in summary["rmse_windowed"]),
+        "rmse_whole_run": " ".join(f"{v:.4e}" for v in summary["rmse"]),
+        "settling_time": summary.get("settling_time"),
+        "max_abs_psi": float(np.max(psi)),
+        "rho": summary.get("rho"),
+        "assumption1_holds": summary.get("assumption1_holds"),
+        "max_abs_tau": float(np.max(summary["max_abs_tau"])),
+        "status": summary.get("status", "ok"),
+    }
+
+
+ARM_COLUMNS = ("arm", "controller", "rmse_whole_run", "rmse_axes", "rmse_after_1s", "settling_time",
+               "max_abs_psi", "rho", "assumption1_holds", "max_abs_tau", "status")
+MISMATCH_COLUMNS = ("kind", "size", "unit", "controller", "rmse_after_1s", "rmse_model_frame",
+                    "rmse_axes", "max_abs_psi", "rho", "assumption1_holds", "max_abs_tau", "status")
+
+
+def _g(value, spec: str = ".3e") -> str:
+    return "" if value is None else format(value, spec)
+
+
+def arms_markdown(rows: list[dict]) -> str:
+    lines = ["| arm | controller | RMSE per axis, whole run [m] | RMSE of abs(e) after 1 s [m] | settling [s] | "
+             "max abs(Psi) / rho [m/s^2] | peak abs(tau) [N m] |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        psi = f"{r['max_abs_psi']:.1f} / {r['rho']:g}" + ("" if r["assumption1_holds"] else " (fails)")
+        lines.append(f"| {r['arm']} | {r['controller']} | {r['rmse_whole_run']} | {_g(r['rmse_after_1s'])} | "
+                     f"{_g(r['settling_time'], '.3f') or 'never'} | {psi} | {r['max_abs_tau']:.0f} |")
+    return "\n".join(lines) + "\n"
+
+
+def mismatch_markdown(rows: list[dict]) -> str:
+    """RMSE after 1 s per (kind, size) and controller (and the model-frame error for lengths)."""
+    head = " | ".join(MISMATCH_CONTROLLERS)
+    lines = [f"| mismatch | size | {head} | ctc / ftismc_bsp |", "|---|---|" + "---|" * (len(MISMATCH_CONTROLLERS) + 1)]
+    cases = list(dict.fromkeys((r["kind"], r["size"], r["unit"]) for r in rows))
+    for kind, size, unit in cases:
+        mine = {r["controller"]: r for r in rows if (r["kind"], r["size"]) == (kind, size)}
+        cells = []
+        for name in MISMATCH_CONTROLLERS:
+            r = mine[name]
+            cell = _g(r["rmse_after_1s"])
+            if r["rmse_model_frame"] is not None:
+                cell += f" (model frame {_g(r['rmse_model_frame'])})"
+            cells.append(cell)
+        ratio = mine["ctc"]["rmse_after_1s"] / mine["ftismc_bsp"]["rmse_after_1s"]
+        lines.append(f"| {kind} | {size:g} {unit} | " + " | ".join(cells) + f" | {ratio:.0f} |")
+    return "\n".join(lines) + "\n"
+
+
+def mismatch_figure(rows: list[dict], scenario_name: str):
+    """One panel per kind: RMSE after 1 s against mismatch size, log scale, per controller."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(KINDS), figsize=(4.6 * len(KINDS), 4.4), sharey=True)
+    base = {r["controller"]: r for r in rows if r["kind"] == "none"}
+    for ax, kind in zip(axes, KINDS):
+        mine = [r for r in rows if r["kind"] == kind.name]
+        sizes = sorted({0.0, *kind.sizes})
+        for k, name in enumerate(MISMATCH_CONTROLLERS):
+            pick = {r["size"]: r for r in mine if r["controller"] == name} | {0.0: base[name]}
+            ax.semilogy(sizes, [pick[s]["rmse_after_1s"] for s in sizes], f"C{k}o-", ms=4, lw=1.2, label=name)
+            if kind.name == "length":
+                frame = [pick[s]["rmse_model_frame"] if s else pick[s]["rmse_after_1s"] for s in sizes]
+                ax.semilogy(sizes, frame, f"C{k}s--", ms=3, lw=0.9, alpha=0.8, label=f"{name} (model frame)")
+        ax.set_xlabel(f"{kind.name} [{kind.unit}]")
+        ax.set_title(kind.label, fontsize=10)
+        ax.grid(alpha=0.3, which="both")
+    axes[0].set_ylabel("RMSE of |x - x_r| after 1 s [m]")
+    axes[0].legend(fontsize=8)
+    axes[2].legend(fontsize=7)
+    fig.suptitle(f"Tracking error against model mismatch ({scenario_name}, human push on, gains unchanged)")
+    fig.tight_layout()
+    return fig
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--scenario", default="seven_link.yaml", help="scenario of the mismatch study")
+    p.add_argument("--out", default="results/mismatch")
+    p.add_argument("--duration", type=float, default=None, help="simulated seconds (default: each scenario's)")
+    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--skip-arms", action="store_true", help="only the mismatch study")
+    p.add_argument("--skip-mismatch", action="store_true", help="only the arms table")
+    args = p.parse_args(argv)
+    start = time.perf_counter()
+    out = Path(args.out)
+    base = with_duration(load_scenario(args.scenario), args.duration)
+    cases: list[Case] = [] if args.skip_arms else arm_cases(out, args.duration)
+    labels: dict[str, tuple[str, float]] = {}
+    if not args.skip_mismatch:
+        more, labels = mismatch_cases(base, out)
+        cases += more
+    found = run_cases(cases, args.workers, start)
+
+    if not args.skip_arms:
+        rows = []
+        for case in cases[: len(ARMS)]:
+            for name in TABLE1_CONTROLLERS:
+                rows.append({"arm": case.key.split("=", 1)[1], "controller": name,
+                             **summary_row(found[case.key][name][1])})
+        atomic_write_text(out / "arms.csv", csv_text(ARM_COLUMNS, rows))
+        atomic_write_text(out / "arms.md", arms_markdown(rows))
+        print(arms_markdown(rows))
+    if not args.skip_mismatch:
+        units = {k.name: k.unit for k in KINDS} | {"none": ""}
+        rows = []
+        for case in cases:
+            if case.key not in labels:
+                continue
+            kind, size = labels[case.key]
+            for name in MISMATCH_CONTROLLERS:
+                folder, summary = found[case.key][name]
+                frame = model_frame_rmse(case, folder) if kind == "length" else None
+                rows.append({"kind": kind, "size": size, "unit": units[kind], "controller": name,
+                             "rmse_model_frame": frame, **summary_row(summary)})
+        atomic_write_text(out / "mismatch.csv", csv_text(MISMATCH_COLUMNS, rows))
+        atomic_write_text(out / "mismatch.md", mismatch_markdown(rows))
+        save_figure(out / "mismatch.png", mismatch_figure(rows, base.name))
+        print(mismatch_markdown(rows))
+    print(f"wrote {out} in {time.perf_counter() - start:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
