@@ -14,7 +14,6 @@ The ranking the paper reads off Table 1 is checked pair by pair from the simulat
 from __future__ import annotations
 
 import csv
-import hashlib
 import io
 import json
 import time
@@ -27,6 +26,7 @@ import numpy as np
 from .controllers import TABLE1_CONTROLLERS
 from .io import atomic_write_bytes, atomic_write_text, write_json, write_npz, write_summary
 from .parallel import run_jobs
+from .provenance import run_digest
 from .scenario import Scenario, dump_scenario
 
 # Table 1 of the paper: RMSE of the tracking error per task axis (x1, x2), metres. The paper
@@ -61,8 +61,9 @@ TABLE_COLUMNS = (
 
 
 def scenario_digest(scenario_yaml: str) -> str:
-    """SHA-256 of the scenario's YAML dump: the identity a saved run is checked against."""
-    return hashlib.sha256(scenario_yaml.encode("utf-8")).hexdigest()
+    """SHA-256 of the scenario's YAML dump and of the package code: the identity a saved run
+    is checked against (provenance.run_digest)."""
+    return run_digest(scenario_yaml)
 
 
 def run_dir(out_dir: str | Path, controller: str) -> Path:

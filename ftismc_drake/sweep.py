@@ -21,8 +21,8 @@ fields are uniform(a, b), loguniform(a, b), normal(mean, std), integers(a, b) (b
 included) or choice(v1, v2, ...). Draws come from numpy's default_rng(seed) in sample order, so a
 sweep extended to more samples repeats the first ones exactly.
 
-Every run is one row: its run_id (a hash of the controller and the complete scenario it ran,
-so a row is never mistaken for another run), the controller, the varied fields, the sample
+Every run is one row: its run_id (a hash of the controller, the complete scenario it ran and
+the package code, so a row is never mistaken for another run), the controller, the varied fields, the sample
 index, and the run's summary flattened (lists as name[i], nested maps as a.b). Rows are made in
 the workers as formatted text, so the table does not depend on which backend or process made
 them. The table is resumable: each finished row is appended (and fsynced) to a journal beside
@@ -33,7 +33,6 @@ and at the end, and a rerun skips every run_id already in the table or the journ
 from __future__ import annotations
 
 import csv
-import hashlib
 import io
 import itertools
 import json
@@ -49,6 +48,7 @@ from typing import Any, Callable, Iterable, Sequence
 import numpy as np
 
 from .io import VOLATILE_SUMMARY_KEYS, atomic_write_text
+from .provenance import run_digest
 from .scenario import Scenario, apply_overrides, dump_scenario, load_scenario
 from .validation import ConfigError, load_typed_yaml
 
@@ -333,7 +333,7 @@ def plan(spec: SweepSpec) -> list[SweepPoint]:
                 # Record each value as the scenario holds it (typed), not as it was written.
                 params = tuple((path, field_value(scenario, path)) for path, _ in params)
                 text = dump_scenario(scenario)
-                run_id = hashlib.sha256(json.dumps([controller, text]).encode()).hexdigest()[:16]
+                run_id = run_digest(controller, text)[:16]
                 if run_id in seen:
                     continue  # the same run twice (e.g. a repeated grid value) is run once
                 seen.add(run_id)
