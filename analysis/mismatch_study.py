@@ -12,8 +12,11 @@ Part 2, mismatch: ctc, ismc_bsp and ftismc_bsp on --scenario (default seven_link
     mass      every mass and inertia of the controller's model off by -30, -15, +15, +30 %;
     length    every length of the controller's model off by -10, -5, +5, +10 % (its
               kinematics as well as its dynamics);
-    friction  viscous friction on every joint of the simulated arm only: 0.05, 0.1, 0.2,
-              0.5 N m s/rad.
+    friction  viscous friction on the simulated arm only, b_i = c M_ii(q0) on joint i (the same
+              time constant 1/c on every joint: a shoulder of 1.5 kg m^2 gets 1.5 c N m s/rad,
+              the 4e-4 kg m^2 wrist 4e-4 c), c = 1, 2, 5, 10 1/s. One coefficient on every joint
+              would either do nothing to the big joints or make the wrist's damping time
+              constant so short that the integrator crawls (docs/arms.md).
   The score is the RMSE of |x - x_r| after metrics.rmse_after (1 s: the transient is excluded),
   x from the true arm. For length errors the error the controller itself sees (x from its
   model's kinematics) is given as well: a wrong length puts the true flange where no feedback
@@ -59,22 +62,23 @@ class Kind:
     unit: str
     sizes: tuple[float, ...]
 
-    def override(self, size: float, arm_mass: float, num_joints: int) -> str:
-        """The scenario YAML that sets this mismatch to `size` (and nothing else)."""
+    def override(self, size: float, arm_mass: float, inertia: np.ndarray) -> str:
+        """The scenario YAML that sets this mismatch to `size` (and nothing else); `arm_mass` is
+        the arm's moving mass (kg), `inertia` the diagonal of its mass matrix at q0."""
         if self.name == "payload":
             return f"mismatch: {{payload_kg: {arm_mass * size / 100.0!r}}}"
         if self.name == "mass":
             return f"mismatch: {{mass_error_percent: {size!r}}}"
         if self.name == "length":
             return f"mismatch: {{length_error_percent: {size!r}}}"
-        return f"mismatch: {{joint_friction: {[float(size)] * num_joints!r}}}"
+        return f"mismatch: {{joint_friction: {[float(size * m) for m in inertia]!r}}}"
 
 
 KINDS = (
     Kind("payload", "payload at the flange (simulated arm only)", "% of arm mass", (5.0, 10.0, 20.0, 40.0)),
     Kind("mass", "mass error of the controller's model", "%", (-30.0, -15.0, 15.0, 30.0)),
     Kind("length", "length error of the controller's model", "%", (-10.0, -5.0, 5.0, 10.0)),
-    Kind("friction", "unmodelled viscous joint friction", "N m s/rad", (0.05, 0.1, 0.2, 0.5)),
+    Kind("friction", "unmodelled viscous joint friction b_i = c M_ii(q0)", "c, 1/s", (1.0, 2.0, 5.0, 10.0)),
 )
 
 
@@ -100,13 +104,15 @@ def arm_cases(out: Path, duration: float | None) -> list[Case]:
 def mismatch_cases(base: Scenario, out: Path) -> tuple[list[Case], dict[str, tuple[str, float]]]:
     """The baseline and one case per (kind, size); also each case's (kind, size)."""
     plant = make_model_plant(base.arm.model)
-    arm_mass, n = moving_mass(plant), plant.num_velocities()
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, np.asarray(base.arm.q0, dtype=float))
+    arm_mass, inertia = moving_mass(plant), np.diag(plant.CalcMassMatrix(ctx))
     cases = [Case("none=0", out / "mismatch" / "none", dump_scenario(base), MISMATCH_CONTROLLERS)]
     labels = {"none=0": ("none", 0.0)}
     for kind in KINDS:
         for size in kind.sizes:
             key = f"{kind.name}={size:g}"
-            s = yaml_load_typed(schema=Scenario, data=kind.override(size, arm_mass, n), defaults=base)
+            s = yaml_load_typed(schema=Scenario, data=kind.override(size, arm_mass, inertia), defaults=base)
             cases.append(Case(key, out / "mismatch" / key, dump_scenario(s), MISMATCH_CONTROLLERS))
             labels[key] = (kind.name, size)
     return cases, labels
