@@ -141,9 +141,14 @@ def _record(label: dict, timings: list[Timing], duration: float) -> dict:
 
 def machine() -> dict:
     """Where the numbers came from."""
-    import numpy
-    import pydrake
+    from importlib.metadata import PackageNotFoundError, version
 
+    import numpy
+
+    try:
+        drake = version("drake")
+    except PackageNotFoundError:
+        drake = "?"
     model = platform.processor() or platform.machine()
     try:
         with open("/proc/cpuinfo") as f:
@@ -152,7 +157,7 @@ def machine() -> dict:
         pass
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     return {"cpu": model, "cores": os.cpu_count(), "python": platform.python_version(),
-            "drake": getattr(pydrake, "__version__", "?"), "numpy": numpy.__version__,
+            "drake": drake, "numpy": numpy.__version__,
             "load_average_1min_at_start": load}
 
 
