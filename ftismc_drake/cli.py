@@ -16,7 +16,7 @@ from .validation import ConfigError
 
 # Each module defines add_arguments(parser) and main(args) -> int.
 COMMANDS = {
-    "run": "run one controller on a scenario; writes log.npz, summary.json and tracking.png",
+    "run": "run one controller on a scenario; writes log.npz, summary.json and its figures",
     "reproduce": "rerun the paper's Table 1 study and its figures",
     "bench": "benchmark every controller against Drake's C++ InverseDynamicsController",
     "sweep": "run a grid or random sweep over scenario fields",
