@@ -43,7 +43,7 @@ from ftismc_drake.arm import make_model_plant, moving_mass
 from ftismc_drake.builder import task_selection
 from ftismc_drake.controllers import TABLE1_CONTROLLERS
 from ftismc_drake.io import atomic_write_text, save_figure
-from ftismc_drake.metrics import rmse_after
+from ftismc_drake.metrics import rmse
 from ftismc_drake.parallel import run_jobs
 from ftismc_drake.reproduce import csv_text, load_cached_summary, load_logs, run_controller, run_dir, scenario_digest
 from ftismc_drake.scenario import Scenario, dump_scenario, load_scenario
@@ -161,18 +161,25 @@ def rmse_norm(summary: dict) -> float:
     return float(np.sqrt(np.sum(np.square(summary["rmse_windowed"]))))
 
 
-def model_frame_rmse(case: Case, folder: Path) -> float:
-    """RMSE of |x_model - x_r| after the window start, x_model from the controller's kinematics."""
+def _rmse_norm(e: np.ndarray) -> float:
+    """RMSE of |e| over the samples (columns) of e, m."""
+    return float(np.sqrt(np.sum(np.square(rmse(e))))) if e.size else float("nan")
+
+
+def log_scores(case: Case, folder: Path, kind: str) -> dict:
+    """Scores recomputed from a saved log after the window start: the error while the human
+    does not push, and for length errors the error in the controller's own kinematics."""
     s = yaml_load_typed(schema=Scenario, data=case.text)
-    mm = s.mismatch
-    plant = make_model_plant(s.arm.model, mass_scale=1.0 + mm.mass_error_percent / 100.0,
-                             length_scale=1.0 + mm.length_error_percent / 100.0)
-    kin = TaskKinematics(plant, task_selection(s, plant))
     logs = load_logs(folder)
     keep = logs["t"] >= s.metrics.rmse_after
-    x = np.column_stack([kin.position(q) for q in logs["q"][:, keep].T])
-    e = x - logs["x_r"][:, keep]
-    return float(np.sqrt(np.sum(np.square(rmse_after(logs["t"][keep], e, s.metrics.rmse_after)))))
+    quiet = keep & np.all(logs["f_e"] == 0.0, axis=0)
+    scores = {"rmse_no_push": _rmse_norm((logs["x"] - logs["x_r"])[:, quiet]), "rmse_model_frame": None}
+    if kind == "length":
+        plant = make_model_plant(s.arm.model, length_scale=1.0 + s.mismatch.length_error_percent / 100.0)
+        kin = TaskKinematics(plant, task_selection(s, plant))
+        x = np.column_stack([kin.position(q) for q in logs["q"][:, keep].T])
+        scores["rmse_model_frame"] = _rmse_norm(x - logs["x_r"][:, keep])
+    return scores
 
 
 def summary_row(summary: dict) -> dict:
@@ -192,7 +199,7 @@ def summary_row(summary: dict) -> dict:
 
 ARM_COLUMNS = ("arm", "controller", "rmse_whole_run", "rmse_axes", "rmse_after_1s", "settling_time",
                "max_abs_psi", "rho", "assumption1_holds", "max_abs_tau", "status")
-MISMATCH_COLUMNS = ("kind", "size", "unit", "controller", "rmse_after_1s", "rmse_model_frame",
+MISMATCH_COLUMNS = ("kind", "size", "unit", "controller", "rmse_after_1s", "rmse_no_push", "rmse_model_frame",
                     "rmse_axes", "max_abs_psi", "rho", "assumption1_holds", "max_abs_tau", "status")
 
 
@@ -210,50 +217,53 @@ def arms_markdown(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def mismatch_markdown(rows: list[dict]) -> str:
-    """RMSE after 1 s per (kind, size) and controller (and the model-frame error for lengths)."""
+def mismatch_markdown(rows: list[dict], metric: str) -> str:
+    """`metric` per (kind, size) and controller (with the model-frame error for lengths)."""
     head = " | ".join(MISMATCH_CONTROLLERS)
     lines = [f"| mismatch | size | {head} | ctc / ftismc_bsp |", "|---|---|" + "---|" * (len(MISMATCH_CONTROLLERS) + 1)]
-    cases = list(dict.fromkeys((r["kind"], r["size"], r["unit"]) for r in rows))
-    for kind, size, unit in cases:
+    for kind, size, unit in dict.fromkeys((r["kind"], r["size"], r["unit"]) for r in rows):
         mine = {r["controller"]: r for r in rows if (r["kind"], r["size"]) == (kind, size)}
         cells = []
         for name in MISMATCH_CONTROLLERS:
-            r = mine[name]
-            cell = _g(r["rmse_after_1s"])
-            if r["rmse_model_frame"] is not None:
-                cell += f" (model frame {_g(r['rmse_model_frame'])})"
+            cell = _g(mine[name][metric])
+            if metric == "rmse_after_1s" and mine[name]["rmse_model_frame"] is not None:
+                cell += f" (model frame {_g(mine[name]['rmse_model_frame'])})"
             cells.append(cell)
-        ratio = mine["ctc"]["rmse_after_1s"] / mine["ftismc_bsp"]["rmse_after_1s"]
+        ratio = mine["ctc"][metric] / mine["ftismc_bsp"][metric]
         lines.append(f"| {kind} | {size:g} {unit} | " + " | ".join(cells) + f" | {ratio:.0f} |")
     return "\n".join(lines) + "\n"
 
 
+ROWS_OF_FIGURE = (("rmse_after_1s", "after 1 s"), ("rmse_no_push", "after 1 s, human not pushing"))
+
+
 def mismatch_figure(rows: list[dict], scenario_name: str):
-    """One panel per kind: RMSE after 1 s against mismatch size, log scale, per controller."""
+    """One column per kind, RMSE against mismatch size on a log scale per controller: over the
+    whole scoring window (top) and over its samples without the push (bottom)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(KINDS), figsize=(4.6 * len(KINDS), 4.4), sharey=True)
+    fig, axes = plt.subplots(2, len(KINDS), figsize=(4.6 * len(KINDS), 8.0), sharey=True, squeeze=False)
     base = {r["controller"]: r for r in rows if r["kind"] == "none"}
-    for ax, kind in zip(axes, KINDS):
-        mine = [r for r in rows if r["kind"] == kind.name]
-        sizes = sorted({0.0, *kind.sizes})
-        for k, name in enumerate(MISMATCH_CONTROLLERS):
-            pick = {r["size"]: r for r in mine if r["controller"] == name} | {0.0: base[name]}
-            ax.semilogy(sizes, [pick[s]["rmse_after_1s"] for s in sizes], f"C{k}o-", ms=4, lw=1.2, label=name)
-            if kind.name == "length":
-                frame = [pick[s]["rmse_model_frame"] if s else pick[s]["rmse_after_1s"] for s in sizes]
-                ax.semilogy(sizes, frame, f"C{k}s--", ms=3, lw=0.9, alpha=0.8, label=f"{name} (model frame)")
-        ax.set_xlabel(f"{kind.name} [{kind.unit}]")
-        ax.set_title(kind.label, fontsize=10)
-        ax.grid(alpha=0.3, which="both")
-    axes[0].set_ylabel("RMSE of |x - x_r| after 1 s [m]")
-    axes[0].legend(fontsize=8)
-    axes[2].legend(fontsize=7)
-    fig.suptitle(f"Tracking error against model mismatch ({scenario_name}, human push on, gains unchanged)")
+    for row, (metric, window) in enumerate(ROWS_OF_FIGURE):
+        for ax, kind in zip(axes[row], KINDS):
+            sizes = sorted({0.0, *kind.sizes})
+            for k, name in enumerate(MISMATCH_CONTROLLERS):
+                pick = {r["size"]: r for r in rows if r["kind"] == kind.name and r["controller"] == name}
+                pick[0.0] = base[name]
+                ax.semilogy(sizes, [pick[s][metric] for s in sizes], f"C{k}o-", ms=4, lw=1.2, label=name)
+                if kind.name == "length" and row == 0:
+                    frame = [pick[s]["rmse_model_frame"] if s else pick[s][metric] for s in sizes]
+                    ax.semilogy(sizes, frame, f"C{k}s--", ms=3, lw=0.9, alpha=0.8, label=f"{name}, model frame")
+            ax.set_xlabel(f"{kind.name} [{kind.unit}]")
+            ax.set_title(f"{kind.label}\n(RMSE {window})", fontsize=9)
+            ax.grid(alpha=0.3, which="both")
+        axes[row, 0].set_ylabel(f"RMSE of |x - x_r| {window} [m]")
+    axes[0, 0].legend(fontsize=8)
+    axes[0, 2].legend(fontsize=7)
+    fig.suptitle(f"Tracking error against model mismatch ({scenario_name}, gains unchanged)")
     fig.tight_layout()
     return fig
 
@@ -295,13 +305,14 @@ def main(argv: list[str] | None = None) -> int:
             kind, size = labels[case.key]
             for name in MISMATCH_CONTROLLERS:
                 folder, summary = found[case.key][name]
-                frame = model_frame_rmse(case, folder) if kind == "length" else None
                 rows.append({"kind": kind, "size": size, "unit": units[kind], "controller": name,
-                             "rmse_model_frame": frame, **summary_row(summary)})
+                             **log_scores(case, folder, kind), **summary_row(summary)})
         atomic_write_text(out / "mismatch.csv", csv_text(MISMATCH_COLUMNS, rows))
-        atomic_write_text(out / "mismatch.md", mismatch_markdown(rows))
+        tables = "".join(f"RMSE of |x - x_r| {window} [m]:\n\n{mismatch_markdown(rows, metric)}\n"
+                         for metric, window in ROWS_OF_FIGURE)
+        atomic_write_text(out / "mismatch.md", tables)
         save_figure(out / "mismatch.png", mismatch_figure(rows, base.name))
-        print(mismatch_markdown(rows))
+        print(tables)
     print(f"wrote {out} in {time.perf_counter() - start:.0f} s")
     return 0
 
