@@ -28,6 +28,7 @@ from .io import atomic_write_bytes, atomic_write_text, write_json, write_npz, wr
 from .parallel import run_jobs
 from .provenance import run_digest
 from .scenario import Scenario, dump_scenario
+from .validation import ConfigError
 
 # Table 1 of the paper: RMSE of the tracking error per task axis (x1, x2), metres. The paper
 # does not state the window; we read it as the whole run (it is compared with both windows).
@@ -329,6 +330,13 @@ def run_study(
     progress: Callable[[str], None] | None = print,
 ) -> StudyResult:
     """Runs (or reuses) each controller's run, then writes the tables and figures into out_dir."""
+    if scenario.task_dim != 2:
+        # Table 1 and Figs 4-10 are the paper's two task axes; a third would be dropped silently.
+        raise ConfigError(
+            "arm.task_axes",
+            f"reproduce compares against the paper's two-axis Table 1, but this scenario has "
+            f"{scenario.task_dim} task axes; use `ftismc run` or `ftismc sweep` for it",
+        )
     start = time.perf_counter()
     say = progress or (lambda _msg: None)
     out = Path(out_dir)

@@ -111,3 +111,13 @@ def test_a_changed_scenario_reruns_only_what_it_asks_for(study, tmp_path, capsys
     old = {r["controller"]: r for r in _rows(study / "table1.csv")}
     # The push starts at 10 s, after this short run, so the rerun gives the same scores.
     assert rows[0]["rmse_x1"] == old["pid"]["rmse_x1"]
+
+
+def test_a_three_axis_scenario_is_refused_not_truncated(tmp_path, capsys):
+    from ftismc_drake.cli import main
+
+    code = main(["reproduce", "--scenario", "seven_link.yaml", "--out", str(tmp_path)])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "arm.task_axes" in err and "3 task axes" in err
+    assert not (tmp_path / "table1.csv").exists()
