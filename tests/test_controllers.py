@@ -18,7 +18,8 @@ from ftismc_drake.controllers import (
     make_layer,
 )
 from ftismc_drake.disturbance import eq35
-from ftismc_drake.switching import sig, sig_c1, sig_derivative
+from ftismc_drake.controllers.bsp import stabilizing_function
+from ftismc_drake.switching import sig, sig_derivative
 from ftismc_drake.validation import ConfigError
 
 from helpers import run_built, task_errors
@@ -110,8 +111,7 @@ def test_on_the_surface_the_error_follows_lemma3_dynamics(paper):
         built, _, logs = run_built(continuous(dataclasses.replace(paper)), name, 0.4)
         e, edot = task_errors(built, logs)
         xdot = edot + logs["xdot_r"]
-        alpha_s = -(g.lambda1 * e + g.lambda2 * sig_c1(e, g.alpha, g.singularity_band) + g.lambda3 * sig(e, g.beta)) + logs["xdot_r"]
-        return logs["t"], xdot - alpha_s
+        return logs["t"], xdot - stabilizing_function(g, e, logs["xdot_r"])
 
     t, s2 = s2_of("ismc_bsp")
     lemma3 = solve_ivp(

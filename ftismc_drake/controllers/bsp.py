@@ -44,6 +44,12 @@ class BspGains:
         )
 
 
+def stabilizing_function(g: BspGains, s1, xdot_r):
+    """alpha_s = -(l1 s1 + l2 [s1]^a + l3 [s1]^b) + xdot_r (Section 3.4), with [s1]^a replaced by
+    its C1 extension inside the singularity band (erratum 7); floats or arrays."""
+    return -(g.lambda1 * s1 + g.lambda2 * sig_c1(s1, g.alpha, g.singularity_band) + g.lambda3 * sig(s1, g.beta)) + xdot_r
+
+
 def backstepping_rhs(g: BspGains, s1, s1_dot, xdot, xdot_r, xddot_r, Gamma):
     """Xi u0 of eq 30 (erratum 8), elementwise over the task axes (floats or arrays):
 
@@ -52,7 +58,7 @@ def backstepping_rhs(g: BspGains, s1, s1_dot, xdot, xdot_r, xddot_r, Gamma):
     with [s1]^a in alpha_s replaced by its C1 extension inside the singularity band.
     """
     a, b, delta = g.alpha, g.beta, g.singularity_band
-    alpha_s = -(g.lambda1 * s1 + g.lambda2 * sig_c1(s1, a, delta) + g.lambda3 * sig(s1, b)) + xdot_r
+    alpha_s = stabilizing_function(g, s1, xdot_r)
     # d[s1]^b/ds1 = b |s1|^(b-1) is regular for b > 1; the alpha part uses the C1 extension.
     slope = g.lambda1 + g.lambda2 * sig_c1_derivative(s1, a, delta) + g.lambda3 * b * abs(s1) ** (b - 1)
     alpha_s_dot = -slope * s1_dot + xddot_r
