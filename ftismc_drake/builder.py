@@ -25,7 +25,7 @@ from .scenario import Scenario
 from .task_space import TaskKinematics, TaskSelection
 from .trajectory import DesiredTrajectory
 from . import preflight
-from .monitor import RUN_FAILURES, RunMonitor
+from .monitor import RUN_FAILURES, RunMonitor, describe
 from .validation import ConfigError
 
 # A controller factory takes what a controller needs and returns a diagram with the port
@@ -51,6 +51,7 @@ class BuiltDiagram:
     kinematics: TaskKinematics
     loggers: dict[str, VectorLogSink]
     systems: dict = field(default_factory=dict)
+    monitor: RunMonitor | None = None
 
 
 def task_selection(scenario: Scenario, plant: MultibodyPlant) -> TaskSelection:
@@ -195,11 +196,16 @@ def build_diagram(
     for key, port in sources.items():
         loggers[key] = LogVectorOutput(port, builder, period)
         loggers[key].set_name(f"log_{key}")
+    monitor = None
+    if scenario.safety.monitor:
+        monitor = builder.AddNamedSystem("run_monitor", RunMonitor(scenario, kin, name))
+        builder.Connect(plant.get_state_output_port(), monitor.GetInputPort("plant_state"))
+        builder.Connect(ctrl.GetOutputPort("generalized_force"), monitor.GetInputPort("commanded_torque"))
     if before_build is not None:
         before_build(builder, plant, scene_graph)
     diagram = builder.Build()
     diagram.set_name(f"ftismc_{scenario.name}_{name}")
-    return BuiltDiagram(diagram, plant, scene_graph, model_plant, ctrl, name, task, kin, loggers, systems)
+    return BuiltDiagram(diagram, plant, scene_graph, model_plant, ctrl, name, task, kin, loggers, systems, monitor)
 
 
 @dataclass
@@ -254,16 +260,13 @@ def simulate(
     built.plant.SetPositionsAndVelocities(plant_context, initial_state(scenario, built.plant.num_velocities()))
     safety = scenario.safety
     report = preflight.check(scenario, built.kinematics, duration) if safety.preflight else None
-    run_monitor = RunMonitor(scenario, built)
-    if safety.monitor:
-        simulator.set_monitor(run_monitor)
     failure = None
     start, cpu_start = time.perf_counter(), time.process_time()
     try:
         simulator.Initialize()
         simulator.AdvanceTo(duration)
     except RUN_FAILURES as err:  # the logs up to here are kept; the summary says what happened
-        failure = run_monitor.describe(context, err)
+        failure = describe(built.diagram, context, built.controller_name, built.monitor, err)
     wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
     logs = collect_logs(built, context)
     scored = finite_prefix(logs) if failure else logs

@@ -177,12 +177,14 @@ class SafetyConfig:
     singularity_margin: least allowed smallest singular value of the task Jacobian, at q0 and
         at the inverse-kinematics solution of every checked reference point, m/rad.
     check_period: time between checked reference points, s.
-    monitor: watch the run (Simulator.set_monitor): stop it on NaN/Inf in any state or torque,
-        a near-singular Jacobian, or (with torque_limit_action "fail") a torque beyond the limit.
+    monitor: watch the run (a `monitor.RunMonitor` system in the diagram): stop it on NaN/Inf in
+        the arm's state or the torque, a near-singular Jacobian, or (with torque_limit_action
+        "fail") a torque beyond the limit.
     monitor_singularity_margin: the run stops when the smallest singular value of the arm's task
         Jacobian falls below this, m/rad.
-    monitor_period: simulated time between two checks of the Jacobian and of the torque for
-        NaN/Inf, s (the states are checked for NaN/Inf after every step).
+    monitor_period: simulated time between two checks, s; rounded up to a multiple of
+        metrics.log_period (the log period itself with torque_limit_action "fail"). Between
+        checks a non-finite state stops the run where the controller or the integrator meets it.
     torque_limit_action: with arm.torque_limit set, "saturate" (the actuators clip the commanded
         torque; the summary reports the fraction of time each joint saturated) or "fail" (the
         run stops the first time a commanded torque exceeds its limit).

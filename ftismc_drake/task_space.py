@@ -8,6 +8,7 @@ context and every controller system in the diagram reads the same object.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -148,6 +149,9 @@ class TaskKinematics:
         """
         plant, ctx, rows, n = self.plant, self._scratch, self._rows, self._n
         qv = np.array(qv, dtype=float)  # a copy: q and v below are views of it
+        if not math.isfinite(sum(qv.tolist())):
+            # MultibodyPlant aborts the process on a non-finite state; a diverged run stops here.
+            raise FloatingPointError(f"non-finite joint state {qv.tolist()} reached the task-space model")
         q, v = qv[:n], qv[n:]
         plant.SetPositionsAndVelocities(ctx, qv)
         world, frame, point = self._world, self._frame, self._point
