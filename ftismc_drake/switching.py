@@ -46,10 +46,13 @@ def sig_c1(x: np.ndarray, a: float, delta: float) -> np.ndarray:
     This is the nonsingular treatment of the backstepping stabilising function (erratum 7 in
     docs/assumptions.md): fixed-time outside the band, exponential inside it.
     """
-    c1, c2 = _c1_band(a, delta)
     if isinstance(x, float):
         ax = abs(x)
-        return math.copysign(ax**a, x) if ax > delta else c1 * x + c2 * x * ax
+        if ax > delta:  # outside the band (nearly always): no need for the band's constants
+            return math.copysign(ax**a, x)
+        c1, c2 = _c1_band(a, delta)
+        return c1 * x + c2 * x * ax
+    c1, c2 = _c1_band(a, delta)
     ax = np.abs(x)
     inner = c1 * x + c2 * x * ax
     return np.where(ax > delta, np.sign(x) * ax**a, inner)
@@ -57,10 +60,13 @@ def sig_c1(x: np.ndarray, a: float, delta: float) -> np.ndarray:
 
 def sig_c1_derivative(x: np.ndarray, a: float, delta: float) -> np.ndarray:
     """Derivative of sig_c1; bounded by (2 - a) delta^(a-1) for 0 < a < 1."""
-    c1, c2 = _c1_band(a, delta)
     if isinstance(x, float):
         ax = abs(x)
-        return a * ax ** (a - 1.0) if ax > delta else c1 + 2.0 * c2 * ax
+        if ax > delta:
+            return a * ax ** (a - 1.0)
+        c1, c2 = _c1_band(a, delta)
+        return c1 + 2.0 * c2 * ax
+    c1, c2 = _c1_band(a, delta)
     ax = np.abs(x)
     with np.errstate(divide="ignore"):
         outer = a * np.where(ax > delta, ax, delta) ** (a - 1.0)

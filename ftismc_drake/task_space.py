@@ -63,19 +63,24 @@ class TaskState:
     M: the model's mass matrix (n x n), for the null-space posture term (controllers/torque.py).
     Xi_inv: Xi^-1 (d x d), the task inertia; computed on first use and kept, so every law that
         reads the same TaskState shares one inversion.
+    axes: (x, xdot, Gamma) as lists of floats, one entry per task axis.
 
     A plain slotted class rather than a dataclass: one is built per derivative evaluation in
     continuous mode, and the frozen dataclass constructor cost more than the kinematics.
     Treat it as immutable.
     """
 
-    __slots__ = ("x", "xdot", "J", "Jdot_v", "Xi", "Gamma", "null_projector", "tau_g", "q", "v", "M", "_Xi_inv")
+    __slots__ = ("x", "xdot", "J", "Jdot_v", "Xi", "Gamma", "null_projector", "tau_g", "q", "v", "M", "_Xi_inv",
+                 "axes")
 
     def __init__(self, x, xdot, J, Jdot_v, Xi, Gamma, null_projector, tau_g, q, v, M=None):
         self.x, self.xdot, self.J, self.Jdot_v, self.Xi = x, xdot, J, Jdot_v, Xi
         self.Gamma, self.null_projector, self.tau_g, self.q, self.v = Gamma, null_projector, tau_g, q, v
         self.M = M
         self._Xi_inv = None
+        # x, xdot and Gamma as Python floats, axis by axis, for the laws' per-axis hot path
+        # (controllers.base.AxisTracking): converted once here for every law that reads them.
+        self.axes = (x.tolist(), xdot.tolist(), Gamma.tolist())
 
     @property
     def Xi_inv(self) -> np.ndarray:
@@ -142,17 +147,20 @@ class TaskKinematics:
         )
 
     def evaluate(self, qv: np.ndarray) -> TaskState:
-        """All task quantities of eq 2-5 at the joint state qv = [q; v].
+        """All task quantities of eq 2-5 at the joint state qv = [q; v]."""
+        return self.evaluate_owned(np.array(qv, dtype=float))
 
-        Called once per derivative evaluation in continuous mode, so it makes each plant query
-        once and keeps the numpy work to a handful of calls.
+    def evaluate_owned(self, qv: np.ndarray) -> TaskState:
+        """`evaluate` for a float array the caller hands over: the TaskState keeps views of it.
+
+        Called once per derivative evaluation in continuous mode and once per sample in
+        discrete mode, so it makes each plant query once and keeps the numpy work to the few
+        products eq 5 needs.
         """
-        plant, ctx, rows, n = self.plant, self._scratch, self._rows, self._n
-        qv = np.array(qv, dtype=float)  # a copy: q and v below are views of it
         if not math.isfinite(sum(qv.tolist())):
             # MultibodyPlant aborts the process on a non-finite state; a diverged run stops here.
             raise FloatingPointError(f"non-finite joint state {qv.tolist()} reached the task-space model")
-        q, v = qv[:n], qv[n:]
+        plant, ctx, rows, n = self.plant, self._scratch, self._rows, self._n
         plant.SetPositionsAndVelocities(ctx, qv)
         world, frame, point = self._world, self._frame, self._point
         J = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, frame, point, world, world)[rows]
@@ -161,15 +169,12 @@ class TaskKinematics:
         )[rows, 0]
         M = plant.CalcMassMatrix(ctx)
         tau_g = plant.CalcGravityGeneralizedForces(ctx)
-        # One inversion of M serves both Xi and Gamma: M^-1 [J^T | Cv - tau_g]. Drake's (Eigen)
-        # inverse: numpy's solve and inv cost several times more on these small matrices.
-        rhs = np.empty((n, J.shape[0] + 1))
-        rhs[:, :-1] = J.T
-        rhs[:, -1] = plant.CalcBiasTerm(ctx) - tau_g
-        sol = drake_math.inv(M) @ rhs
-        Minv_JT = sol[:, :-1]
+        # One inversion of M serves Xi and Gamma. Drake's (Eigen) inverse: numpy's solve and
+        # inv cost several times more on these small matrices.
+        Minv = drake_math.inv(M)
+        Minv_JT = Minv @ J.T
         Xi = J @ Minv_JT
-        Gamma = Jdot_v - J @ sol[:, -1]
+        Gamma = Jdot_v - J @ (Minv @ (plant.CalcBiasTerm(ctx) - tau_g))
         Xi_inv = None
         if self._redundant:
             Xi_inv = drake_math.inv(Xi)
@@ -178,7 +183,8 @@ class TaskKinematics:
         else:
             null_projector = self._no_null
         x = plant.CalcPointsPositions(ctx, frame, point, world)[rows, 0] - self._origin
-        ts = TaskState(x, J @ v, J, Jdot_v, Xi, Gamma, null_projector, tau_g, q, v, M)
+        v = qv[n:]
+        ts = TaskState(x, J @ v, J, Jdot_v, Xi, Gamma, null_projector, tau_g, qv[:n], v, M)
         ts._Xi_inv = Xi_inv
         return ts
 
@@ -208,4 +214,5 @@ class TaskSpaceModel(LeafSystem):
         return self._kin
 
     def _calc(self, context: Context, output) -> None:
-        output.set_value(self._kin.evaluate(self._state_port.Eval(context)))
+        # Eval returns a fresh array, which the TaskState may keep.
+        output.set_value(self._kin.evaluate_owned(self._state_port.Eval(context)))

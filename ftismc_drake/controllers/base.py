@@ -54,9 +54,8 @@ class Tracking(NamedTuple):
     """The tracking error of one instant: e = x - x_r and its derivatives' known parts (arrays,
     one entry per task axis).
 
-    The shipped laws are elementwise except for Xi and Xi^-1, so they run axis by axis on Python
-    floats (`per_axis` over `.tolist()`s), which costs far less than numpy on two- or
-    three-element arrays at every derivative evaluation.
+    For laws written with numpy; the shipped laws, elementwise except for Xi and Xi^-1, read
+    the same quantities as `AxisTracking` (lists of floats) instead.
     """
 
     ts: TaskState
@@ -67,9 +66,19 @@ class Tracking(NamedTuple):
     xddot_r: np.ndarray
 
 
-def per_axis(fn: Callable[..., float], *columns) -> np.ndarray:
-    """np.array([fn(a_0, b_0, ...), fn(a_1, b_1, ...), ...]): an elementwise law over the axes."""
-    return np.array(list(map(fn, *columns)))
+class AxisTracking(NamedTuple):
+    """`Tracking` as lists of Python floats, one entry per task axis: what the shipped laws
+    read on their per-axis hot path (a float operation costs a fraction of a numpy call on a
+    two- or three-element array)."""
+
+    ts: TaskState
+    e: list
+    edot: list
+    xdot: list
+    Gamma: list
+    x_r: list
+    xdot_r: list
+    xddot_r: list
 
 
 class TaskSpaceLaw(LeafSystem):
@@ -122,6 +131,15 @@ class TaskSpaceLaw(LeafSystem):
         d = self._d
         x_r, xdot_r = ref[:d], ref[d : 2 * d]
         return Tracking(ts, ts.x - x_r, ts.xdot - xdot_r, x_r, xdot_r, ref[2 * d :])
+
+    def _axis_tracking(self, context: Context) -> AxisTracking:
+        ts: TaskState = self._task_port.Eval(context)
+        ref = self._ref_port.Eval(context).tolist()
+        d = self._d
+        x_r, xdot_r = ref[:d], ref[d : 2 * d]
+        x, xdot, gamma = ts.axes
+        return AxisTracking(ts, [a - b for a, b in zip(x, x_r)], [a - b for a, b in zip(xdot, xdot_r)],
+                            xdot, gamma, x_r, xdot_r, ref[2 * d :])
 
     def _input_tickets(self) -> set:
         return {self._task_port.ticket(), self._ref_port.ticket()}

@@ -8,7 +8,7 @@ from pydrake.systems.framework import Context
 
 from ..switching import sig, sig_c1, sig_c1_derivative
 from ..validation import require_greater, require_open_interval, require_positive
-from .base import NominalController, per_axis
+from .base import NominalController
 
 
 @dataclass
@@ -76,7 +76,6 @@ class FixedTimeBackstepping(NominalController):
         super().__init__(task_dim, num_velocities, execution)
 
     def task_force(self, context: Context) -> np.ndarray:
-        g, tr = self.gains, self._tracking(context)
-        rhs = per_axis(lambda *axis: backstepping_rhs(g, *axis),
-                       *(a.tolist() for a in (tr.e, tr.edot, tr.ts.xdot, tr.xdot_r, tr.xddot_r, tr.ts.Gamma)))
+        g, tr = self.gains, self._axis_tracking(context)
+        rhs = [backstepping_rhs(g, *axis) for axis in zip(tr.e, tr.edot, tr.xdot, tr.xdot_r, tr.xddot_r, tr.Gamma)]
         return tr.ts.Xi_inv @ rhs  # eq 30

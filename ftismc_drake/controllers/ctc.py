@@ -7,7 +7,7 @@ import numpy as np
 from pydrake.systems.framework import Context
 
 from ..validation import require_positive
-from .base import NominalController, per_axis
+from .base import NominalController
 
 
 @dataclass
@@ -34,8 +34,7 @@ class TaskCtc(NominalController):
         super().__init__(task_dim, num_velocities, execution)
 
     def task_force(self, context: Context) -> np.ndarray:
-        g, tr = self.gains, self._tracking(context)
-        kp, kd = g.kp, g.kd
-        a = per_axis(lambda xddot_r, gamma, e, edot: xddot_r - gamma - kd * edot - kp * e,
-                     tr.xddot_r.tolist(), tr.ts.Gamma.tolist(), tr.e.tolist(), tr.edot.tolist())
+        kp, kd = self.gains.kp, self.gains.kd
+        tr = self._axis_tracking(context)
+        a = [xddot_r - gamma - kd * edot - kp * e for xddot_r, gamma, e, edot in zip(tr.xddot_r, tr.Gamma, tr.e, tr.edot)]
         return tr.ts.Xi_inv @ a

@@ -26,7 +26,7 @@ from ..validation import (
     require_open_interval,
     require_positive,
 )
-from .base import Execution, TaskSpaceLaw, per_axis
+from .base import Execution, TaskSpaceLaw
 from .surfaces import SurfaceGains, make_surface
 
 
@@ -146,7 +146,7 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
         )
         self.DeclareVectorOutputPort(
             "surface", d,
-            lambda c, out: out.SetFromVector(self._surface_value(self._tracking(c))),
+            lambda c, out: out.SetFromVector(self._surface_value(self._axis_tracking(c))),
             prerequisites_of_calc=self._input_tickets(),
         )
         self._declare_integrand(lambda c: self._eval_terms(c).z_dot, terms_ticket)
@@ -155,11 +155,12 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
         return self._terms.Eval(context)
 
     def _surface_value(self, tr) -> np.ndarray:
-        return per_axis(self._surface.value, tr.e.tolist(), tr.edot.tolist())
+        value = self._surface.value
+        return np.array([value(e, edot) for e, edot in zip(tr.e, tr.edot)])
 
     def _capture_s0(self, context: Context, discrete_state: DiscreteValues) -> None:
         discrete_state.get_mutable_vector(self._s0_group).SetFromVector(
-            self._surface_value(self._tracking(context))
+            self._surface_value(self._axis_tracking(context))
         )
 
     def s0(self, context: Context) -> np.ndarray:
@@ -171,17 +172,17 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
         return self._eval_terms(context).sigma
 
     def _calc_terms(self, context: Context, value: AbstractValue) -> None:
-        tr = self._tracking(context)
+        tr = self._axis_tracking(context)
         ts, d, surface = tr.ts, self._d, self._surface
-        e, edot = tr.e.tolist(), tr.edot.tolist()
         u0 = self._u0_port.Eval(context)
-        z = self._integral(context).tolist()
-        s = list(map(surface.value, e, edot))
+        z = self._z_port.Eval(context).tolist()
+        s = [surface.value(e, edot) for e, edot in zip(tr.e, tr.edot)]
         sigma = [si - s0i - zi for si, s0i, zi in zip(s, self.s0(context).tolist(), z)]
         # eq 17: u = u0 + Xi^-1 (-(rho + eps) sw(sigma) - reach(sigma)).
-        u = u0 + ts.Xi_inv @ per_axis(self._switching_accel, sigma, z[d:] or [0.0] * d)
-        eddot_nominal = (ts.Xi @ u0 + ts.Gamma - tr.xddot_r).tolist()
-        z_dot = list(map(surface.nominal_rate, e, edot, eddot_nominal))  # eq 14 / eq 25
+        u = u0 + ts.Xi_inv @ [self._switching_accel(sg, w) for sg, w in zip(sigma, z[d:] or [0.0] * d)]
+        # e_ddot of the model under u0 alone: Xi u0 + Gamma - xddot_r.
+        eddot_nominal = [a + g - r for a, g, r in zip((ts.Xi @ u0).tolist(), tr.Gamma, tr.xddot_r)]
+        z_dot = list(map(surface.nominal_rate, tr.e, tr.edot, eddot_nominal))  # eq 14 / eq 25
         if self._sta:
             k2 = self.switching.st_k2
             z_dot += [-k2 * sign(si) for si in sigma]

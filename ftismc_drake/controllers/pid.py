@@ -7,7 +7,7 @@ import numpy as np
 from pydrake.systems.framework import Context
 
 from ..validation import require_nonnegative, require_positive
-from .base import Execution, NominalController, per_axis
+from .base import Execution, NominalController
 
 
 @dataclass
@@ -35,10 +35,10 @@ class TaskPid(NominalController):
         super().__init__(task_dim, num_velocities, execution, integral=task_dim)
 
     def _integrand(self, context: Context) -> np.ndarray:
-        return self._tracking(context).e
+        return np.array(self._axis_tracking(context).e)
 
     def task_force(self, context: Context) -> np.ndarray:
-        g, tr = self.gains, self._tracking(context)
+        g, tr = self.gains, self._axis_tracking(context)
         kp, kd, ki = g.kp, g.kd, g.ki
-        return per_axis(lambda e, edot, z: -(kp * e + kd * edot + ki * z),
-                        tr.e.tolist(), tr.edot.tolist(), self._integral(context).tolist())
+        return np.array([-(kp * e + kd * edot + ki * z)
+                         for e, edot, z in zip(tr.e, tr.edot, self._integral(context).tolist())])
