@@ -13,7 +13,7 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, Multibody
 from pydrake.multibody.tree import FrameIndex
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput, Saturation, VectorLogSink
+from pydrake.systems.primitives import LogVectorOutput, Multiplexer, Saturation, VectorLogSink
 
 from .admittance import AdmittanceFilter
 from .arm import add_arm, add_payload, make_model_plant, set_joint_damping
@@ -49,7 +49,8 @@ class BuiltDiagram:
     controller_name: str
     task: TaskSelection
     kinematics: TaskKinematics
-    loggers: dict[str, VectorLogSink]
+    log: VectorLogSink
+    log_layout: dict[str, slice]
     systems: dict = field(default_factory=dict)
     monitor: RunMonitor | None = None
 
@@ -192,10 +193,16 @@ def build_diagram(
     if ctrl.HasOutputPort("sliding_variable"):
         sources["sigma"] = ctrl.GetOutputPort("sliding_variable")
         sources["u0"] = ctrl.GetOutputPort("nominal_task_force")
-    loggers = {}
-    for key, port in sources.items():
-        loggers[key] = LogVectorOutput(port, builder, period)
-        loggers[key].set_name(f"log_{key}")
+    # One logger on the stacked signals: Drake publishes it once per sample, where a logger
+    # per signal cost one publish event each (~2 us apiece at 1 kHz).
+    sizes = [port.size() for port in sources.values()]
+    stack = builder.AddNamedSystem("logged_signals", Multiplexer(sizes))
+    for k, port in enumerate(sources.values()):
+        builder.Connect(port, stack.get_input_port(k))
+    log = LogVectorOutput(stack.get_output_port(), builder, period)
+    log.set_name("log")
+    offsets = np.cumsum([0] + sizes)
+    layout = {key: slice(int(a), int(b)) for key, a, b in zip(sources, offsets[:-1], offsets[1:])}
     monitor = None
     if scenario.safety.monitor:
         monitor = builder.AddNamedSystem("run_monitor", RunMonitor(scenario, kin, name))
@@ -205,7 +212,7 @@ def build_diagram(
         before_build(builder, plant, scene_graph)
     diagram = builder.Build()
     diagram.set_name(f"ftismc_{scenario.name}_{name}")
-    return BuiltDiagram(diagram, plant, scene_graph, model_plant, ctrl, name, task, kin, loggers, systems, monitor)
+    return BuiltDiagram(diagram, plant, scene_graph, model_plant, ctrl, name, task, kin, log, layout, systems, monitor)
 
 
 @dataclass
@@ -226,13 +233,14 @@ def initial_state(scenario: Scenario, n: int) -> np.ndarray:
 
 
 def collect_logs(built: BuiltDiagram, context) -> dict[str, np.ndarray]:
-    """Reads every logger and adds the true task position x computed from the simulated arm."""
+    """Splits the stacked log into its signals and adds the true task position x computed from the
+    simulated arm."""
     d = built.task.dim
-    logs = {}
-    for key, logger in built.loggers.items():
-        log = logger.FindLog(context)
-        logs.setdefault("t", log.sample_times().copy())
-        logs[key] = log.data().copy()
+    log = built.log.FindLog(context)
+    data = log.data()
+    logs = {"t": log.sample_times().copy()}
+    for key, rows in built.log_layout.items():
+        logs[key] = data[rows].copy()
     n = built.plant.num_positions()
     state = logs.pop("state")
     logs["q"], logs["v"] = state[:n], state[n:]
