@@ -2,6 +2,10 @@
 
 import numpy as np
 import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import SymbolicVectorSystem
+from scipy.integrate import solve_ivp
 
 from ftismc_drake.disturbance import LumpedDisturbance, eq35
 from ftismc_drake.task_space import TaskKinematics, TaskSelection
@@ -81,3 +85,56 @@ def test_disturbance_enters_on_the_left_of_eq1(rng):
         F = np.array([2 * c1 * s2 + 5 * c1**2, -2 * c1 * s2 - 5 * c1**2])  # eq 35
         np.testing.assert_allclose(eq35(*q), F, atol=1e-14)
         np.testing.assert_allclose(dist.evaluate(q), -F, atol=1e-14)
+
+
+def test_disturbance_port_is_eq35_in_drake(rng):
+    # Three joints, the pair reversed and a scale: the port must put -scale F at (i, j) only.
+    scale, (i, j) = 1.7, (2, 0)
+    dist = LumpedDisturbance(3, joints=(i, j), scale=scale)
+    assert isinstance(dist.GetSubsystemByName("eq35"), SymbolicVectorSystem)  # evaluated in C++
+    ctx = dist.CreateDefaultContext()
+    for _ in range(200):
+        x = rng.uniform(-2 * np.pi, 2 * np.pi, 6)
+        dist.GetInputPort("plant_state").FixValue(ctx, x)
+        tau = dist.GetOutputPort("generalized_force").Eval(ctx)
+        F = eq35(x[i], x[j])
+        assert tau[1] == 0.0
+        # Drake evaluates 5 c1^2 as 5 pow(c1, 2), not (5 c1) c1: equal up to a few ulp of the terms.
+        c1, s2 = np.cos(x[i]), np.sin(x[j])
+        bound = 4 * np.finfo(float).eps * scale * (2 * abs(c1 * s2) + 5 * c1**2)
+        assert abs(tau[i] + scale * F[0]) <= bound and abs(tau[j] + scale * F[1]) <= bound
+
+
+def test_disturbance_runs_in_a_continuous_simulation(two_link):
+    # A stateless SymbolicVectorSystem would abort the process here (Drake's
+    # DoCalcTimeDerivatives requires dynamics), hence LumpedDisturbance's zero-derivative state.
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(two_link)
+    dist = builder.AddSystem(LumpedDisturbance(2))
+    builder.Connect(plant.get_state_output_port(), dist.GetInputPort("plant_state"))
+    builder.Connect(dist.GetOutputPort("generalized_force"), plant.get_applied_generalized_force_input_port())
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    sim.get_mutable_integrator().set_target_accuracy(1e-10)
+    ctx = sim.get_mutable_context()
+    plant.get_actuation_input_port().FixValue(plant.GetMyMutableContextFromRoot(ctx), np.zeros(2))
+    q0 = np.array([0.5236, 2.0944])
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(ctx), q0)
+    sim.AdvanceTo(0.5)
+    assert ctx.get_time() == 0.5
+    assert np.all(dist.GetMyContextFromRoot(ctx).get_continuous_state_vector().CopyToVector() == 0.0)
+    x_drake = plant.GetPositionsAndVelocities(plant.GetMyContextFromRoot(ctx))
+
+    # Independent: the unactuated eq 1, M qdd + C qd + G + w F = 0, from eq 32-35.
+    def rhs(t, z, w):
+        M, Cv, Gq = paper_terms(z[:2], z[2:])
+        return np.concatenate([z[2:], np.linalg.solve(M, -Cv - Gq - w * eq35(*z[:2]))])
+
+    def solve(w):
+        z0 = np.concatenate([q0, np.zeros(2)])
+        return solve_ivp(rhs, (0.0, 0.5), z0, method="DOP853", rtol=1e-12, atol=1e-12, args=(w,)).y[:, -1]
+
+    ref = solve(1.0)
+    # Without F, or with F of the other sign, the arm ends far away: the check sees both mistakes.
+    assert np.max(np.abs(solve(0.0) - ref)) > 1.0 and np.max(np.abs(solve(-1.0) - ref)) > 1.0
+    np.testing.assert_allclose(x_drake, ref, atol=1e-8)

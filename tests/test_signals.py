@@ -1,14 +1,17 @@
 """Desired path (eq 11), human push (eq 36) and admittance filter (eq 10) through the Simulator."""
 
 import numpy as np
+import pydrake.symbolic as sym
 import pytest
+from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.primitives import LogVectorOutput, SymbolicVectorSystem
 from scipy.integrate import solve_ivp
 
 from ftismc_drake.admittance import AdmittanceFilter
-from ftismc_drake.human_force import HumanForce, push_profile
+from ftismc_drake.arm import make_model_plant
+from ftismc_drake.human_force import HumanForce, push_profile, push_profile_expression
 from ftismc_drake.trajectory import DesiredTrajectory
 
 
@@ -79,3 +82,89 @@ def test_admittance_matches_an_independent_solution(two_link):
     # filter (zeta = 0.22, decay rate 0.5 /s) has shed 90 % of the offset 8 s after release.
     assert np.max(np.abs(xi[0])) > 0.09
     assert np.all(np.abs(xi[:, t > 29.0]) < 0.1 * np.max(np.abs(xi), axis=1, keepdims=True))
+
+
+def profile_edges(t_on, t_off, ramp):
+    """The branch boundaries of push_profile and their floating-point neighbours."""
+    edges = [t_on, t_on + ramp, t_off - ramp, t_off]
+    return edges + [np.nextafter(e, -np.inf) for e in edges] + [np.nextafter(e, np.inf) for e in edges]
+
+
+def test_push_expression_is_push_profile(rng):
+    t = sym.Variable("t")
+    for t_on, t_off, ramp in [(10.0, 21.0, 1.0), (0.2, 1.5, 0.3), (3.7, 9.1, 1.3)]:
+        e = push_profile_expression(t, t_on, t_off, ramp)
+        times = np.concatenate([rng.uniform(t_on - 1.0, t_off + 1.0, 2000), profile_edges(t_on, t_off, ramp)])
+        for tt in times:
+            p = push_profile(tt, t_on, t_off, ramp)
+            assert abs(e.Evaluate({t: tt}) - p) <= 1e-15 * abs(p), (t_on, t_off, ramp, tt)
+
+
+def test_human_force_ports_in_drake(two_link, rng):
+    S = np.array([[1.0, 0, 0], [0, 0, 1.0]])
+    amplitudes = np.array([5.0, -3.0])
+    t_on, t_off, ramp = 0.2, 1.5, 0.3
+    human = HumanForce(two_link, "ee", [0.01, 0.0, 0.02], S, amplitudes, t_on, t_off, ramp)
+    assert isinstance(human.GetSubsystemByName("eq36"), SymbolicVectorSystem)  # evaluated in C++
+    ee = two_link.GetFrameByName("ee")
+    p_BoBq_B = ee.GetFixedPoseInBodyFrame().multiply([0.01, 0.0, 0.02])
+    ctx = human.CreateDefaultContext()
+    # Random order, so the spatial force's reuse of its last value is exercised across changes.
+    times = rng.permutation(np.concatenate([rng.uniform(0.0, 2.0, 300), profile_edges(t_on, t_off, ramp)]))
+    for t in times:
+        ctx.SetTime(t)
+        f = human.GetOutputPort("task_force").Eval(ctx)
+        expected = amplitudes * push_profile(t, t_on, t_off, ramp)
+        assert np.all(np.abs(f - expected) <= 1e-15 * np.abs(expected)), t
+        (force,) = human.GetOutputPort("spatial_forces").Eval(ctx)
+        assert force.body_index == ee.body().index()
+        np.testing.assert_array_equal(force.p_BoBq_B, p_BoBq_B)
+        np.testing.assert_array_equal(force.F_Bq_W.rotational(), np.zeros(3))
+        np.testing.assert_array_equal(force.F_Bq_W.translational(), S.T @ expected)
+
+
+def test_human_force_pushes_the_arm_in_a_continuous_simulation(two_link):
+    # A stateless SymbolicVectorSystem would abort the process here (Drake's
+    # DoCalcTimeDerivatives requires dynamics), hence eq36's zero-derivative state.
+    S = np.array([[1.0, 0, 0], [0, 0, 1.0]])
+    amplitudes = np.array([5.0, -3.0])
+    t_on, t_off, ramp, t_end = 0.1, 0.6, 0.2, 0.7
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(two_link)
+    human = builder.AddSystem(HumanForce(plant, "ee", [0, 0, 0], S, amplitudes, t_on, t_off, ramp))
+    builder.Connect(human.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
+    sim = Simulator(builder.Build())
+    sim.get_mutable_integrator().set_target_accuracy(1e-10)
+    ctx = sim.get_mutable_context()
+    plant_ctx = plant.GetMyMutableContextFromRoot(ctx)
+    plant.get_actuation_input_port().FixValue(plant_ctx, np.zeros(2))
+    q0 = np.array([0.5236, 2.0944])
+    plant.SetPositions(plant_ctx, q0)
+    sim.AdvanceTo(t_end)
+    assert ctx.get_time() == t_end
+    x_drake = plant.GetPositionsAndVelocities(plant.GetMyContextFromRoot(ctx))
+
+    # Independent of the spatial-force path: the push as the joint torque J^T S^T f_e(t) at the
+    # end-effector origin, on a second copy of the arm; scipy integrates segment by segment so
+    # its error control never straddles the kinks of the profile.
+    arm = make_model_plant("two_link.sdf")
+    arm_ctx = arm.CreateDefaultContext()
+    ee, world = arm.GetFrameByName("ee"), arm.world_frame()
+
+    def rhs(t, z, sign):
+        arm.SetPositionsAndVelocities(arm_ctx, z)
+        J = arm.CalcJacobianTranslationalVelocity(arm_ctx, JacobianWrtVariable.kV, ee, np.zeros(3), world, world)
+        tau = arm.CalcGravityGeneralizedForces(arm_ctx) - arm.CalcBiasTerm(arm_ctx)
+        tau += sign * J.T @ (S.T @ (amplitudes * push_profile(t, t_on, t_off, ramp)))
+        return np.concatenate([z[2:], np.linalg.solve(arm.CalcMassMatrix(arm_ctx), tau)])
+
+    def solve(sign):
+        z = np.concatenate([q0, np.zeros(2)])
+        for lo, hi in [(0.0, t_on), (t_on, t_on + ramp), (t_on + ramp, t_off - ramp), (t_off - ramp, t_off), (t_off, t_end)]:
+            z = solve_ivp(rhs, (lo, hi), z, method="DOP853", rtol=1e-12, atol=1e-12, args=(sign,)).y[:, -1]
+        return z
+
+    ref = solve(1.0)
+    # Without the push, or pushed the other way, the arm ends elsewhere.
+    assert np.max(np.abs(solve(0.0) - ref)) > 0.05 and np.max(np.abs(solve(-1.0) - ref)) > 0.05
+    np.testing.assert_allclose(x_drake, ref, atol=1e-8)
