@@ -171,10 +171,10 @@ class TaskKinematics:
         tau_g = plant.CalcGravityGeneralizedForces(ctx)
         # One inversion of M serves Xi and Gamma. Drake's (Eigen) inverse: numpy's solve and
         # inv cost several times more on these small matrices.
-        Minv = drake_math.inv(M)
-        Minv_JT = Minv @ J.T
+        Minv_JT = drake_math.inv(M) @ J.T
         Xi = J @ Minv_JT
-        Gamma = Jdot_v - J @ (Minv @ (plant.CalcBiasTerm(ctx) - tau_g))
+        # J M^-1 b = (M^-1 J^T)^T b, M being symmetric: one product instead of two.
+        Gamma = Jdot_v - (plant.CalcBiasTerm(ctx) - tau_g) @ Minv_JT
         Xi_inv = None
         if self._redundant:
             Xi_inv = drake_math.inv(Xi)
