@@ -5,7 +5,9 @@ monitor included), in continuous mode (error-controlled integration of every sta
 discrete mode (laws sampled at control.rate_hz). The anchor is Drake's C++
 `InverseDynamicsController` closed around the same two-link plant, parsed from the same model
 file, in joint space, under the same `SimulatorConfig` and logging the state at the same
-period, tracking a joint-space sine of the path's angular rate. What is compared is the cost
+period, tracking a joint-space sine of the path's angular rate; a second anchor also applies
+the scenario's push (eq 36) and disturbance (eq 35) with the same systems the controllers' runs
+use, so its ratio isolates what the controller costs. What is compared is the cost
 of one derivative evaluation (wall seconds of Initialize + AdvanceTo / evaluations): the runs
 take different numbers of steps, so whole-run times are not comparable while cost per
 evaluation is.
@@ -32,9 +34,11 @@ from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource, LogVectorOutput, Multiplexer, Sine
 
-from .builder import simulate
+from .builder import simulate, task_selection
 from .controllers import TABLE1_CONTROLLERS
 from .controllers.base import MODES
+from .disturbance import LumpedDisturbance
+from .human_force import HumanForce
 from .models import model_path
 from .scenario import Scenario
 
@@ -68,13 +72,32 @@ class Timing:
     derivative_evaluations: int
 
 
-def anchor_diagram(scenario: Scenario, config: AnchorConfig = AnchorConfig()) -> tuple[Diagram, object]:
-    """The anchor closed loop for the scenario's arm: (diagram, plant)."""
+def anchor_diagram(
+    scenario: Scenario, config: AnchorConfig = AnchorConfig(), *, environment: bool = False
+) -> tuple[Diagram, object]:
+    """The anchor closed loop for the scenario's arm: (diagram, plant).
+
+    environment: also apply the scenario's human push (eq 36, the same `HumanForce` system, as a
+        spatial force at the end effector) and lumped disturbance (eq 35, `LumpedDisturbance`)
+        to the arm, so that the anchor's world costs what the controllers' does and the ratio
+        isolates the controller.
+    """
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.0), builder)
     Parser(plant).AddModels(str(model_path(scenario.arm.model)))
     plant.Finalize()
     n = plant.num_positions()
+    if environment:
+        a, h = scenario.arm, scenario.human
+        task = task_selection(scenario, plant)
+        human = builder.AddNamedSystem("human_force", HumanForce(
+            plant, a.ee_frame, a.ee_point, task.selector(), h.amplitudes, h.t_on, h.t_off, h.ramp))
+        builder.Connect(human.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
+        if scenario.disturbance.enabled:
+            dist = builder.AddNamedSystem("lumped_disturbance", LumpedDisturbance(
+                n, scenario.disturbance.joints, scenario.disturbance.scale))
+            builder.Connect(plant.get_state_output_port(), dist.get_input_port())
+            builder.Connect(dist.get_output_port(), plant.get_applied_generalized_force_input_port())
     q0 = np.asarray(scenario.arm.q0, dtype=float)
     w = scenario.trajectory.rate
     ctrl = builder.AddNamedSystem("inverse_dynamics_controller", InverseDynamicsController(
@@ -96,8 +119,10 @@ def anchor_diagram(scenario: Scenario, config: AnchorConfig = AnchorConfig()) ->
     return builder.Build(), plant
 
 
-def time_anchor(scenario: Scenario, duration: float, config: AnchorConfig = AnchorConfig()) -> Timing:
-    diagram, plant = anchor_diagram(scenario, config)
+def time_anchor(
+    scenario: Scenario, duration: float, config: AnchorConfig = AnchorConfig(), *, environment: bool = False
+) -> Timing:
+    diagram, plant = anchor_diagram(scenario, config, environment=environment)
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
     context = simulator.get_mutable_context()
@@ -173,8 +198,10 @@ def run_bench(
     """Times the anchor and every (controller, mode), `repeats` times each, interleaved
     (anchor, then every controller, per repeat) so that drifts in the machine's load hit both.
 
-    Returns {"anchor_us_per_eval", "anchor", "machine", "runs": [...]} (see `_record`), each
-    run with ratio_to_anchor = its us_per_eval / the anchor's.
+    Returns {"anchor_us_per_eval", "anchor", "anchor_with_environment_us_per_eval",
+    "anchor_with_environment", "machine", "runs": [...]} (see `_record`), each run with
+    ratio_to_anchor = its us_per_eval / the anchor's, and ratio_to_anchor_with_environment the
+    same against the anchor that also simulates the push and the disturbance.
     """
     if repeats < 1:
         raise ValueError(f"repeats must be >= 1, got {repeats}")
@@ -184,37 +211,49 @@ def run_bench(
     duration = scenario.duration if duration is None else float(duration)
     started = machine()
     anchor: list[Timing] = []
+    anchor_env: list[Timing] = []
     timings: dict[tuple[str, str], list[Timing]] = {(c, m): [] for m in modes for c in controllers}
     for r in range(repeats):
         anchor.append(time_anchor(scenario, duration))
-        progress(f"[repeat {r + 1}/{repeats}] anchor: {anchor[-1].wall_s:.2f} s")
+        anchor_env.append(time_anchor(scenario, duration, environment=True))
+        progress(f"[repeat {r + 1}/{repeats}] anchor: {anchor[-1].wall_s:.2f} s, "
+                 f"with the environment: {anchor_env[-1].wall_s:.2f} s")
         for (name, mode), runs in timings.items():
             runs.append(time_controller(scenario, name, mode, duration))
             progress(f"[repeat {r + 1}/{repeats}] {name} ({mode}): {runs[-1].wall_s:.2f} s, "
                      f"{runs[-1].derivative_evaluations} evaluations")
     anchor_row = _record({"controller": "drake_inverse_dynamics", "mode": "continuous"}, anchor, duration)
-    ref = anchor_row["us_per_eval"]
+    env_row = _record({"controller": "drake_inverse_dynamics_with_environment", "mode": "continuous"},
+                      anchor_env, duration)
+    ref, env_ref = anchor_row["us_per_eval"], env_row["us_per_eval"]
     rows = []
     for (name, mode), runs in timings.items():
         row = _record({"controller": name, "mode": mode}, runs, duration)
         row["ratio_to_anchor"] = round(row["us_per_eval"] / ref, 2)
         row["cpu_ratio_to_anchor"] = round(row["cpu_us_per_eval"] / anchor_row["cpu_us_per_eval"], 2)
+        row["ratio_to_anchor_with_environment"] = round(row["us_per_eval"] / env_ref, 2)
         rows.append(row)
-    return {"anchor_us_per_eval": ref, "anchor": anchor_row, "duration_s": duration,
-            "machine": started, "runs": rows}
+    return {"anchor_us_per_eval": ref, "anchor": anchor_row,
+            "anchor_with_environment_us_per_eval": env_ref, "anchor_with_environment": env_row,
+            "duration_s": duration, "machine": started, "runs": rows}
 
 
 def table(result: dict) -> str:
     """The result as a Markdown table (the one docs/performance.md shows)."""
-    head = ("| controller | mode | wall s | steps | derivative evals | us/eval | x anchor "
+    head = ("| controller | mode | wall s | steps | derivative evals | us/eval | x anchor | x anchor+env "
             "| CPU us/eval | x anchor (CPU) | real-time factor |")
-    lines = [head, "|" + "---|" * 10]
-    a = result["anchor"]
-    lines.append(f"| Drake InverseDynamicsController (C++) | {a['mode']} | {a['wall_s']:.2f} | {a['steps']} "
-                 f"| {a['derivative_evaluations']} | {a['us_per_eval']:.1f} | 1.00 | {a['cpu_us_per_eval']:.1f} "
-                 f"| 1.00 | {a['realtime_factor']:.2f} |")
+    lines = [head, "|" + "---|" * 11]
+    env_ref = result["anchor_with_environment"]["us_per_eval"]
+    for label, a in (("Drake InverseDynamicsController (C++)", result["anchor"]),
+                     ("the same, with the push and the disturbance", result["anchor_with_environment"])):
+        lines.append(f"| {label} | {a['mode']} | {a['wall_s']:.2f} | {a['steps']} "
+                     f"| {a['derivative_evaluations']} | {a['us_per_eval']:.1f} "
+                     f"| {a['us_per_eval'] / result['anchor']['us_per_eval']:.2f} | {a['us_per_eval'] / env_ref:.2f} "
+                     f"| {a['cpu_us_per_eval']:.1f} | {a['cpu_us_per_eval'] / result['anchor']['cpu_us_per_eval']:.2f} "
+                     f"| {a['realtime_factor']:.2f} |")
     for r in result["runs"]:
         lines.append(f"| {r['controller']} | {r['mode']} | {r['wall_s']:.2f} | {r['steps']} "
                      f"| {r['derivative_evaluations']} | {r['us_per_eval']:.1f} | {r['ratio_to_anchor']:.2f} "
+                     f"| {r['ratio_to_anchor_with_environment']:.2f} "
                      f"| {r['cpu_us_per_eval']:.1f} | {r['cpu_ratio_to_anchor']:.2f} | {r['realtime_factor']:.2f} |")
     return "\n".join(lines)

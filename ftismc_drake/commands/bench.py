@@ -35,7 +35,8 @@ def main(args: argparse.Namespace) -> int:
     print()
     print(table(result))
     print(f"\nanchor: {result['anchor_us_per_eval']:.2f} us per derivative evaluation "
-          f"(Drake's C++ InverseDynamicsController); machine: {result['machine']['cpu']}, "
+          f"(Drake's C++ InverseDynamicsController), {result['anchor_with_environment_us_per_eval']:.2f} us "
+          f"with the scenario's push and disturbance; machine: {result['machine']['cpu']}, "
           f"{result['machine']['cores']} cores")
     if args.out:
         write_json(args.out, result)
