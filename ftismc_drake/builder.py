@@ -86,7 +86,7 @@ def build_diagram(
     before_build: BeforeBuild | None = None,
 ) -> BuiltDiagram:
     """The full closed loop: trajectory -> admittance -> controller -> arm, with the human push,
-    the lumped disturbance and loggers for every signal. `controller` is a registered name
+    the lumped disturbance, the run monitor and one logger for every signal. `controller` is a registered name
     (see `controllers.CONTROLLER_NAMES`) or a factory with the controller port contract.
     """
     scenario.validate()
