@@ -1,9 +1,13 @@
 """Watching a run: a system in the diagram that stops it with a plain diagnostic.
 
 `RunMonitor` reads the simulated arm's state and the controller's commanded torque and checks
-them on a periodic publish event, every `safety.monitor_period` of simulated time (rounded up to
-a multiple of the log period, so its event times are ones the integrator lands on anyway and
-the monitor cannot change a run's step sequence):
+them every `safety.monitor_period` of simulated time, rounded up to N log periods. Its event
+times must be exactly logger times, which the integrator lands on anyway, or the monitor would
+add steps and change the run. Drake puts the k-th event of a period P at k * P, so a publish
+event of period N * log_period does that only when k * (N p) == (k N) * p in floating point for
+every k (true of the default 0.01 s over 0.001 s; not of 0.011 s). `monitor_event_period`
+checks this for a million events; when it fails, the event takes the log's own period and all
+but every N-th call return at once. At each check it looks at:
   - the arm's state and the commanded torque for NaN/Inf. A NaN anywhere in the loop (the
     admittance filter, a controller's state, a law's arithmetic) reaches one of the two within
     one step or one controller period;
@@ -65,14 +69,27 @@ def nonfinite_states(system, root: Context) -> list[str]:
     return found
 
 
-def monitor_period(scenario: Scenario) -> float:
-    """safety.monitor_period rounded up to a multiple of metrics.log_period, seconds; the log
-    period itself when a torque beyond arm.torque_limit must stop the run (the first sample
-    that exceeds it is then the one that stops it)."""
-    log = scenario.metrics.log_period
+def monitor_every(scenario: Scenario) -> int:
+    """N: the monitor checks at every N-th log sample, N log periods being safety.monitor_period
+    rounded up; 1 when a torque beyond arm.torque_limit must stop the run (the first sample that
+    exceeds it is then the one that stops it)."""
     if scenario.arm.torque_limit and scenario.safety.torque_limit_action == "fail":
-        return log
-    return log * max(1, math.ceil(scenario.safety.monitor_period / log - 1e-9))
+        return 1
+    return max(1, math.ceil(scenario.safety.monitor_period / scenario.metrics.log_period - 1e-9))
+
+
+def monitor_period(scenario: Scenario) -> float:
+    """Simulated time between two checks of the monitor, seconds."""
+    return scenario.metrics.log_period * monitor_every(scenario)
+
+
+def monitor_event_period(scenario: Scenario, events: int = 1_000_000) -> float:
+    """The period of the monitor's publish event: monitor_period when its first `events` event
+    times are bit-for-bit log times, else the log period (module docstring)."""
+    log, every = scenario.metrics.log_period, monitor_every(scenario)
+    k = np.arange(1.0, events + 1.0)
+    period = log * every
+    return period if np.array_equal(k * period, (k * every) * log) else log
 
 
 class RunMonitor(LeafSystem):
@@ -97,7 +114,10 @@ class RunMonitor(LeafSystem):
         self._limit = (np.asarray(limit, dtype=float)
                        if limit and scenario.safety.torque_limit_action == "fail" else None)
         self.period = monitor_period(scenario)
-        self.DeclarePeriodicPublishEvent(self.period, 0.0, self._check)
+        self._event_period = monitor_event_period(scenario)
+        # Every how many events to check: 1 unless the event fell back to the log's period.
+        self._every = round(self.period / self._event_period)
+        self.DeclarePeriodicPublishEvent(self._event_period, 0.0, self._check)
         self._ok = EventStatus.Succeeded()
 
     def _stop(self, context: Context, quantity: str):
@@ -105,6 +125,9 @@ class RunMonitor(LeafSystem):
         raise RunStopped(self.failure)
 
     def _check(self, context: Context) -> EventStatus:
+        # Stateless: the event times are k * event period, and every N-th k is checked.
+        if self._every > 1 and round(context.get_time() / self._event_period) % self._every:
+            return self._ok
         x = self._state.Eval(context)
         tau = self._tau.Eval(context)
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(tau))):

@@ -222,6 +222,37 @@ def test_failed_run_writes_partial_outputs_and_exits_1(capsys, tmp_path):
     assert not list(tmp_path.glob(".*.tmp"))
 
 
+@pytest.mark.parametrize("mode,period", [("continuous", 0.01), ("discrete", 0.01), ("discrete", 0.0101)])
+def test_the_monitor_does_not_change_the_run(paper, mode, period):
+    # Its checks are events at log times, where the integrator lands anyway; 0.0101 s rounds up
+    # to 0.011 s, whose multiples are not bit-for-bit multiples of 0.001 s.
+    scenario = apply_overrides(paper, f"{{control: {{mode: {mode}}}, safety: {{monitor_period: {period}}}}}")
+    on = simulate(scenario, "ftismc_bsp", duration=0.3)
+    off = simulate(apply_overrides(scenario, "{safety: {monitor: false}}"), "ftismc_bsp", duration=0.3)
+    assert on.summary["steps"] == off.summary["steps"]
+    for key in on.logs:
+        np.testing.assert_array_equal(on.logs[key], off.logs[key])
+
+
+def test_monitor_period_is_a_multiple_of_the_log_period(paper):
+    from ftismc_drake.monitor import monitor_event_period, monitor_period
+
+    assert monitor_period(apply_overrides(paper, "{safety: {monitor_period: 0.0101}}")) == pytest.approx(0.011)
+    assert monitor_event_period(apply_overrides(paper, "{safety: {monitor_period: 0.0101}}")) == paper.metrics.log_period
+    assert monitor_event_period(paper) == monitor_period(paper) == pytest.approx(0.01)
+    assert monitor_period(apply_overrides(paper, "{safety: {monitor_period: 0.0001}}")) == pytest.approx(0.001)
+    assert monitor_period(apply_overrides(paper, "{arm: {torque_limit: [5.0, 5.0]}, safety: {torque_limit_action: fail}}")) \
+        == pytest.approx(paper.metrics.log_period)
+
+
+def test_a_non_finite_state_is_refused_by_the_task_model(paper):
+    from ftismc_drake.builder import build_diagram
+
+    kin = build_diagram(paper, "ctc").kinematics
+    with pytest.raises(FloatingPointError, match="non-finite joint state"):
+        kin.evaluate(np.array([0.5, np.nan, 0.0, 0.0]))
+
+
 def test_arm_driven_into_a_singularity_is_stopped(paper):
     # The shoulder itself as the target: reachable only with the elbow folded (q2 = pi).
     scenario = apply_overrides(paper, "{safety: {preflight: false}, trajectory: {center: [0.0, -0.3], radius: 0.0}}")
