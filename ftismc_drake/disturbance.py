@@ -41,8 +41,8 @@ class LumpedDisturbance(Diagram):
 
     The simulator evaluates this at every derivative evaluation, so eq 35 is a Drake
     `SymbolicVectorSystem` (named "eq35") that evaluates in C++: about 1.3 us per derivative
-    evaluation, its zero state included, against 3.3 us for the former Python callback. It carries one continuous state with derivative 0 that
-    nothing reads: a stateless `SymbolicVectorSystem` aborts the process in any continuous
+    evaluation, its zero state included, against 3.3 us for the former Python callback. It
+    carries one continuous state with derivative 0 that nothing reads: a stateless `SymbolicVectorSystem` aborts the process in any continuous
     diagram (symbolic_vector_system.cc: DoCalcTimeDerivatives() requires dynamics, and a
     periodic one requires time_period == 0). That state's integration error is exactly 0, and
     Drake's error norm is a max over states, so it does not change the step sequence.

@@ -18,8 +18,9 @@ but every N-th call return at once. At each check it looks at:
     singular with J);
 and raises `RunStopped` naming the time, the controller and the quantity, which `AdvanceTo`
 passes on. (Not `EventStatus.Failed`: pydrake 1.51 segfaults formatting a failure that a Python
-system reports, as the simulator then names the system's type without holding the GIL.) Between checks, a non-finite state stops the run where it is first used:
-the controller's task-space model refuses it (`TaskKinematics.evaluate`), and an
+system reports, as the simulator then names the system's type without holding the GIL.)
+Between checks, a non-finite state stops the run where it is first used: the controller's
+task-space model refuses it (`TaskKinematics.evaluate`), and an
 error-controlled integrator finds no step that passes its error test. `describe` turns any of
 these into one line, naming every leaf system whose state holds NaN/Inf. `simulate()` marks
 such a run "failed" and keeps its logs up to there.

@@ -36,5 +36,6 @@ class TaskCtc(NominalController):
     def task_force(self, context: Context) -> np.ndarray:
         kp, kd = self.gains.kp, self.gains.kd
         tr = self._axis_tracking(context)
-        a = [xddot_r - gamma - kd * edot - kp * e for xddot_r, gamma, e, edot in zip(tr.xddot_r, tr.Gamma, tr.e, tr.edot)]
+        a = [xddot_r - gamma - kd * edot - kp * e
+             for xddot_r, gamma, e, edot in zip(tr.xddot_r, tr.Gamma, tr.e, tr.edot)]
         return tr.ts.Xi_inv @ a
