@@ -69,3 +69,25 @@ def test_every_standard_figure_labels_its_axes_with_units(animated_run):
             assert re.search(r"\[.+\]", ax.get_ylabel()), (draw.__name__, ax.get_ylabel())
         assert any(ax.get_xlabel() == "time [s]" for ax in fig.axes), draw.__name__
         plotting.plt.close(fig)
+
+
+def test_long_lines_are_drawn_as_their_min_max_envelope():
+    import numpy as np
+
+    from ftismc_drake.plotting import envelope
+
+    rng = np.random.default_rng(3)
+    t = np.arange(30_001) * 1e-3
+    y = np.sin(t) + rng.normal(0.0, 0.1, t.size)
+    y[12_345] = 5.0  # a one-sample spike must survive
+    te, ye = envelope(t, y, points=4000)
+    assert ye.size <= 4000 and np.all(np.diff(te) >= 0)  # in time order
+    assert ye.max() == 5.0 and ye.min() == y.min()
+    # Every kept point is a sample of the line, and each block keeps its own extremes.
+    assert set(ye.tolist()) <= set(y.tolist())
+    size = -(-t.size // 2000)
+    for k in (0, 617, t.size // size):
+        block = y[k * size:(k + 1) * size]
+        assert {block.min(), block.max()} <= set(ye[2 * k:2 * k + 2].tolist())
+    short_t, short_y = envelope(t[:100], y[:100])
+    assert np.array_equal(short_t, t[:100]) and np.array_equal(short_y, y[:100])  # short lines as they are
