@@ -274,7 +274,7 @@ def simulate(
         simulator.Initialize()
         simulator.AdvanceTo(duration)
     except RUN_FAILURES as err:  # the logs up to here are kept; the summary says what happened
-        failure = describe(built.diagram, context, built.controller_name, built.monitor, err)
+        failure = describe(built.diagram, context, built.controller_name, err)
     wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
     logs = collect_logs(built, context)
     scored = finite_prefix(logs) if failure else logs

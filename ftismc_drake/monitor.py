@@ -32,6 +32,7 @@ little it did.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -84,17 +85,22 @@ def monitor_period(scenario: Scenario) -> float:
     return scenario.metrics.log_period * monitor_every(scenario)
 
 
-def monitor_event_period(scenario: Scenario, events: int = 1_000_000) -> float:
-    """The period of the monitor's publish event: monitor_period when its first `events` event
+def monitor_event_period(scenario: Scenario) -> float:
+    """The period of the monitor's publish event: monitor_period when its first million event
     times are bit-for-bit log times, else the log period (module docstring)."""
     log, every = scenario.metrics.log_period, monitor_every(scenario)
+    return log * every if _multiples_are_log_times(log, every) else log
+
+
+@functools.lru_cache(maxsize=None)
+def _multiples_are_log_times(log: float, every: int, events: int = 1_000_000) -> bool:
+    # Cached: ~10 ms of numpy, and a sweep builds hundreds of diagrams with the same periods.
     k = np.arange(1.0, events + 1.0)
-    period = log * every
-    return period if np.array_equal(k * period, (k * every) * log) else log
+    return bool(np.array_equal(k * (log * every), (k * every) * log))
 
 
 class RunMonitor(LeafSystem):
-    """Stops a run that went wrong (module docstring); `failure` holds its diagnostic.
+    """Stops a run that went wrong (module docstring) by raising `RunStopped` with its diagnostic.
 
     Input `plant_state`: [q; v] of the simulated arm (2n).
     Input `commanded_torque`: the controller's generalized force, before any actuator limit (n), N m.
@@ -103,7 +109,6 @@ class RunMonitor(LeafSystem):
 
     def __init__(self, scenario: Scenario, kinematics, controller_name: str):
         super().__init__()
-        self.failure: str | None = None
         self._controller_name = controller_name
         self._kin = kinematics
         plant = kinematics.plant
@@ -122,8 +127,7 @@ class RunMonitor(LeafSystem):
         self._ok = EventStatus.Succeeded()
 
     def _stop(self, context: Context, quantity: str):
-        self.failure = f"t = {context.get_time():.6g} s, controller {self._controller_name}: {quantity}"
-        raise RunStopped(self.failure)
+        raise RunStopped(f"t = {context.get_time():.6g} s, controller {self._controller_name}: {quantity}")
 
     def _check(self, context: Context) -> EventStatus:
         # Stateless: the event times are k * event period, and every N-th k is checked.
@@ -154,14 +158,14 @@ class RunMonitor(LeafSystem):
         return self._ok
 
 
-def describe(diagram: Diagram, root: Context, controller: str, monitor: RunMonitor | None, err: BaseException) -> str:
+def describe(diagram: Diagram, root: Context, controller: str, err: BaseException) -> str:
     """The one-line diagnostic of a run that AdvanceTo ended with `err`: the leaf systems whose
     state is not finite if there are any, else the monitor's finding, else the error's text."""
     where = nonfinite_states(diagram, root)
     if where:
         return f"t = {root.get_time():.6g} s, controller {controller}: NaN or Inf in the state of {', '.join(where)}"
-    if monitor is not None and monitor.failure is not None:
-        return monitor.failure
+    if isinstance(err, RunStopped):
+        return str(err)
     text = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
     kind = "integration failed" if isinstance(err, RuntimeError) else f"{type(err).__name__} in a system"
     return f"t = {root.get_time():.6g} s, controller {controller}: {kind}: {text}"
