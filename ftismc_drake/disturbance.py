@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pydrake.symbolic as sym
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import SymbolicVectorSystem
+
+from .symbolic_system import output_function
 
 
 def eq35_f(q1: float, q2: float) -> float:
@@ -41,12 +42,8 @@ class LumpedDisturbance(Diagram):
 
     The simulator evaluates this at every derivative evaluation, so eq 35 is a Drake
     `SymbolicVectorSystem` (named "eq35") that evaluates in C++: about 1.3 us per derivative
-    evaluation, its zero state included, against 3.3 us for the former Python callback. It
-    carries one continuous state with derivative 0 that nothing reads: a stateless `SymbolicVectorSystem` aborts the process in any continuous
-    diagram (symbolic_vector_system.cc: DoCalcTimeDerivatives() requires dynamics, and a
-    periodic one requires time_period == 0). That state's integration error is exactly 0, and
-    Drake's error norm is a max over states, so it does not change the step sequence.
-    `scale` and `joints` are fixed at construction.
+    evaluation, its placeholder state included (`symbolic_system`), against 3.3 us for the
+    former Python callback. `scale` and `joints` are fixed at construction.
     """
 
     def __init__(self, num_velocities: int, joints=(0, 1), scale: float = 1.0):
@@ -60,14 +57,8 @@ class LumpedDisturbance(Diagram):
         zero = sym.Expression(0.0)
         tau = [zero] * self._n
         tau[i], tau[j] = -scaled_f, scaled_f  # -scale F(q), F = [f, -f] (eq 35)
-        # Never read: without a state a SymbolicVectorSystem aborts the process in a continuous
-        # diagram; with derivative 0 its error estimate is exactly 0, so the steps do not change.
-        unused = sym.Variable("unused")
         builder = DiagramBuilder()
-        eq35_system = builder.AddNamedSystem(
-            "eq35",
-            SymbolicVectorSystem(state=[unused], input=x, dynamics=[zero], output=tau),
-        )
+        eq35_system = builder.AddNamedSystem("eq35", output_function(tau, input=x))
         builder.ExportInput(eq35_system.get_input_port(), "plant_state")
         builder.ExportOutput(eq35_system.get_output_port(), "generalized_force")
         builder.BuildInto(self)

@@ -10,7 +10,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlant
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import SymbolicVectorSystem
+
+from .symbolic_system import output_function
 
 
 def push_profile(t: float, t_on: float, t_off: float, ramp: float) -> float:
@@ -96,12 +97,8 @@ class HumanForce(Diagram):
     Both outputs are evaluated at every derivative evaluation (the plant and the admittance
     filter need them). f_e(t) is a Drake `SymbolicVectorSystem` (named "eq36") that evaluates
     in C++; a `TaskForceToSpatialForces` (named "to_spatial_force") turns it into the plant's
-    list. "eq36" carries one continuous state with derivative 0 that nothing reads: a stateless
-    `SymbolicVectorSystem` aborts the process in any continuous diagram
-    (symbolic_vector_system.cc: DoCalcTimeDerivatives() requires dynamics, and a periodic one
-    requires time_period == 0). That state's integration error is exactly 0 and Drake's error
-    norm is a max over states, so it does not change the step sequence.
-    The amplitudes and times are fixed at construction.
+    list ("eq36" carries the placeholder state of `symbolic_system`). The amplitudes and times
+    are fixed at construction.
     """
 
     def __init__(
@@ -121,17 +118,9 @@ class HumanForce(Diagram):
         self._t_on, self._t_off, self._ramp = float(t_on), float(t_off), float(ramp)
         t = sym.Variable("t")
         profile = push_profile_expression(t, self._t_on, self._t_off, self._ramp)
-        # Never read: without a state a SymbolicVectorSystem aborts the process in a continuous
-        # diagram; with derivative 0 its error estimate is exactly 0, so the steps do not change.
-        unused = sym.Variable("unused")
         builder = DiagramBuilder()
-        eq36 = builder.AddNamedSystem(
-            "eq36",
-            SymbolicVectorSystem(
-                time=t, state=[unused], dynamics=[sym.Expression(0.0)],
-                output=[a * profile for a in self._amplitudes],
-            ),
-        )
+        f_e = [a * profile for a in self._amplitudes]  # eq 36
+        eq36 = builder.AddNamedSystem("eq36", output_function(f_e, time=t))
         spatial = builder.AddNamedSystem(
             "to_spatial_force", TaskForceToSpatialForces(plant, frame, point, selector)
         )
