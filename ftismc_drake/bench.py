@@ -34,11 +34,9 @@ from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource, LogVectorOutput, Multiplexer, Sine
 
-from .builder import simulate, task_selection
+from .builder import add_world, simulate, task_selection
 from .controllers import TABLE1_CONTROLLERS
 from .controllers.base import MODES
-from .disturbance import LumpedDisturbance
-from .human_force import HumanForce
 from .models import model_path
 from .scenario import Scenario
 
@@ -88,16 +86,7 @@ def anchor_diagram(
     plant.Finalize()
     n = plant.num_positions()
     if environment:
-        a, h = scenario.arm, scenario.human
-        task = task_selection(scenario, plant)
-        human = builder.AddNamedSystem("human_force", HumanForce(
-            plant, a.ee_frame, a.ee_point, task.selector(), h.amplitudes, h.t_on, h.t_off, h.ramp))
-        builder.Connect(human.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
-        if scenario.disturbance.enabled:
-            dist = builder.AddNamedSystem("lumped_disturbance", LumpedDisturbance(
-                n, scenario.disturbance.joints, scenario.disturbance.scale))
-            builder.Connect(plant.get_state_output_port(), dist.get_input_port())
-            builder.Connect(dist.get_output_port(), plant.get_applied_generalized_force_input_port())
+        add_world(builder, scenario, plant, task_selection(scenario, plant))
     q0 = np.asarray(scenario.arm.q0, dtype=float)
     w = scenario.trajectory.rate
     ctrl = builder.AddNamedSystem("inverse_dynamics_controller", InverseDynamicsController(

@@ -65,6 +65,29 @@ def task_selection(scenario: Scenario, plant: MultibodyPlant) -> TaskSelection:
     return TaskSelection(a.ee_frame, tuple(a.ee_point), tuple(a.task_axes), origin)
 
 
+def add_world(builder: DiagramBuilder, scenario: Scenario, plant: MultibodyPlant, task: TaskSelection) -> dict:
+    """Adds what acts on the simulated arm besides its controller and connects it to `plant`:
+    the human push (eq 36, as a spatial force at the end effector) and, when enabled, the lumped
+    disturbance (eq 35). Returns {"human": HumanForce[, "disturbance": LumpedDisturbance]}; the
+    push's `task_force` output is left for the caller (the admittance filter)."""
+    a, h = scenario.arm, scenario.human
+    human = builder.AddNamedSystem(
+        "human_force",
+        HumanForce(plant, a.ee_frame, a.ee_point, task.selector(), h.amplitudes, h.t_on, h.t_off, h.ramp),
+    )
+    builder.Connect(human.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
+    world = {"human": human}
+    if scenario.disturbance.enabled:
+        d = scenario.disturbance
+        dist = builder.AddNamedSystem(
+            "lumped_disturbance", LumpedDisturbance(plant.num_velocities(), d.joints, d.scale)
+        )
+        builder.Connect(plant.get_state_output_port(), dist.get_input_port())
+        builder.Connect(dist.get_output_port(), plant.get_applied_generalized_force_input_port())
+        world["disturbance"] = dist
+    return world
+
+
 def execution_of(scenario: Scenario) -> Execution:
     return Execution(scenario.control.mode, 1.0 / scenario.control.rate_hz)
 
@@ -142,18 +165,14 @@ def build_diagram(
     traj = builder.AddNamedSystem(
         "desired_trajectory", DesiredTrajectory(t.center, t.radius, t.rate, t.e1, t.e2, t.phase)
     )
-    h = scenario.human
-    human = builder.AddNamedSystem(
-        "human_force",
-        HumanForce(plant, a.ee_frame, a.ee_point, task.selector(), h.amplitudes, h.t_on, h.t_off, h.ramp),
-    )
+    world = add_world(builder, scenario, plant, task)
+    human = world["human"]
     adm = scenario.admittance
     admittance = builder.AddNamedSystem(
         "admittance", AdmittanceFilter(adm.mass, adm.damping, adm.stiffness)
     )
     builder.Connect(traj.get_output_port(), admittance.GetInputPort("desired"))
     builder.Connect(human.GetOutputPort("task_force"), admittance.GetInputPort("force"))
-    builder.Connect(human.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
     builder.Connect(admittance.get_output_port(), ctrl.GetInputPort("reference"))
     builder.Connect(plant.get_state_output_port(), ctrl.GetInputPort("plant_state"))
 
@@ -167,15 +186,7 @@ def build_diagram(
         tau_port = sat.get_output_port()
     builder.Connect(tau_port, plant.get_actuation_input_port())
 
-    systems = {"trajectory": traj, "human": human, "admittance": admittance}
-    if scenario.disturbance.enabled:
-        dist = builder.AddNamedSystem(
-            "lumped_disturbance",
-            LumpedDisturbance(n, scenario.disturbance.joints, scenario.disturbance.scale),
-        )
-        builder.Connect(plant.get_state_output_port(), dist.get_input_port())
-        builder.Connect(dist.get_output_port(), plant.get_applied_generalized_force_input_port())
-        systems["disturbance"] = dist
+    systems = {"trajectory": traj, "admittance": admittance, **world}
 
     period = scenario.metrics.log_period
     sources = {
