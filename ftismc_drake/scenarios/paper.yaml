@@ -91,7 +91,7 @@ safety:                                           # choices; docs/robustness.md
   check_period: 0.05                              # s between checked path points
   monitor: true                                   # stop on NaN/Inf, near-singular J, torque limit
   monitor_singularity_margin: 0.005               # m/rad
-  monitor_period: 0.01                            # s between Jacobian and torque checks
+  monitor_period: 0.01                            # s between the monitor's checks (state, torque, Jacobian)
   torque_limit_action: saturate                   # with arm.torque_limit: saturate or fail
 simulator:
   integration_scheme: runge_kutta3
