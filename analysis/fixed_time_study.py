@@ -43,17 +43,17 @@ from pathlib import Path
 
 import numpy as np
 
-from ftismc_drake.arm import make_model_plant
-from ftismc_drake.builder import task_selection
-from ftismc_drake.controllers.surfaces import make_surface
-from ftismc_drake.controllers import LAYERS, split_name
-from ftismc_drake.io import atomic_write_text, save_figure, write_json
-from ftismc_drake.metrics import settling_time
-from ftismc_drake.parallel import run_jobs
-from ftismc_drake.preflight import smallest_singular_value
-from ftismc_drake.scenario import Scenario, dump_scenario, load_scenario
-from ftismc_drake.task_space import AXIS_INDEX, TaskKinematics
-from ftismc_drake.trajectory import DesiredTrajectory
+from ftismc_drake.arms.plant import make_model_plant
+from ftismc_drake.station.diagram import task_selection
+from ftismc_drake.systems.controllers.surfaces import make_surface
+from ftismc_drake.systems.controllers import LAYERS, split_name
+from ftismc_drake.runs.io import atomic_write_text, save_figure, write_json
+from ftismc_drake.runs.metrics import settling_time
+from ftismc_drake.runs.parallel import run_jobs
+from ftismc_drake.systems.task_space import smallest_singular_value
+from ftismc_drake.station.scenario import Scenario, dump_scenario, load_scenario
+from ftismc_drake.systems.task_space import AXIS_INDEX, TaskKinematics
+from ftismc_drake.systems.trajectory import DesiredTrajectory
 
 
 def study_scenario(base: Scenario, duration: float) -> Scenario:
@@ -135,7 +135,7 @@ def run_one(scenario_yaml: str, controller: str, q0: list[float], v0: list[float
     """One closed-loop run from (q0, v0); returns the settling times (worker job)."""
     from pydrake.common.yaml import yaml_load_typed
 
-    from ftismc_drake.builder import simulate
+    from ftismc_drake.runs.simulate import simulate
 
     scenario = yaml_load_typed(schema=Scenario, data=scenario_yaml)
     scenario.arm.q0, scenario.arm.v0 = list(q0), list(v0)

@@ -39,15 +39,15 @@ from pathlib import Path
 import numpy as np
 from pydrake.common.yaml import yaml_load_typed
 
-from ftismc_drake.arm import make_model_plant, moving_mass
-from ftismc_drake.builder import task_selection
-from ftismc_drake.controllers import TABLE1_CONTROLLERS
-from ftismc_drake.io import atomic_write_text, save_figure
-from ftismc_drake.metrics import rmse
-from ftismc_drake.parallel import run_jobs
-from ftismc_drake.reproduce import csv_text, load_cached_summary, load_logs, run_controller, run_dir, scenario_digest
-from ftismc_drake.scenario import Scenario, dump_scenario, load_scenario
-from ftismc_drake.task_space import TaskKinematics
+from ftismc_drake.arms.plant import make_model_plant, moving_mass
+from ftismc_drake.station.diagram import task_selection
+from ftismc_drake.systems.controllers import TABLE1_CONTROLLERS
+from ftismc_drake.runs.io import atomic_write_text, save_figure
+from ftismc_drake.runs.metrics import rmse
+from ftismc_drake.runs.parallel import run_jobs
+from ftismc_drake.studies.reproduce import csv_text, load_cached_summary, load_logs, run_controller, run_dir, scenario_digest
+from ftismc_drake.station.scenario import Scenario, dump_scenario, load_scenario
+from ftismc_drake.systems.task_space import TaskKinematics
 
 ARMS = ("three_link.yaml", "seven_link.yaml")
 MISMATCH_CONTROLLERS = ("ctc", "ismc_bsp", "ftismc_bsp")

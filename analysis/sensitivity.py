@@ -35,15 +35,15 @@ from pathlib import Path
 import numpy as np
 from pydrake.common.yaml import yaml_load_typed
 
-from ftismc_drake.controllers import TABLE1_CONTROLLERS
-from ftismc_drake.io import atomic_write_text, save_figure
-from ftismc_drake.metrics import rmse_after
-from ftismc_drake.parallel import run_jobs
-from ftismc_drake.reproduce import (
+from ftismc_drake.systems.controllers import TABLE1_CONTROLLERS
+from ftismc_drake.runs.io import atomic_write_text, save_figure
+from ftismc_drake.runs.metrics import rmse_after
+from ftismc_drake.runs.parallel import run_jobs
+from ftismc_drake.studies.reproduce import (
     RANKING_CLAIMS, RANKING_METRICS, claim_verdicts, csv_text, load_cached_summary, load_logs,
     ranking, run_controller, run_dir, scenario_digest, table_rows,
 )
-from ftismc_drake.scenario import Scenario, dump_scenario, load_scenario
+from ftismc_drake.station.scenario import Scenario, dump_scenario, load_scenario
 
 ISMC = ("ismc_pid", "ismc_ctc", "ismc_bsp", "ftismc_bsp")
 

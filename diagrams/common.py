@@ -14,8 +14,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from ftismc_drake.builder import BuiltDiagram
-from ftismc_drake.io import atomic_write_text
+from ftismc_drake.station.diagram import BuiltDiagram
+from ftismc_drake.runs.io import atomic_write_text
 
 
 def dot_to_svg(dot: str) -> str:

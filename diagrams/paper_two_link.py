@@ -3,13 +3,13 @@ push, and the proposed FTISMC+BSP controller.
 
     python diagrams/paper_two_link.py      # rewrites paper_two_link.svg and _controller.svg
 
-Swap the controller in the one marked line: any name in ftismc_drake.controllers.CONTROLLER_NAMES
+Swap the controller in the one marked line: any name in ftismc_drake.systems.controllers.CONTROLLER_NAMES
 (e.g. "pid", "ismc_ctc", "ftismc_singular_bsp"), or your own factory with the controller port
-contract (ftismc_drake.builder.ControllerFactory). The rest of the loop does not change.
+contract (ftismc_drake.station.diagram.ControllerFactory). The rest of the loop does not change.
 """
 
-from ftismc_drake.builder import build_diagram
-from ftismc_drake.scenario import load_scenario
+from ftismc_drake.station.diagram import build_diagram
+from ftismc_drake.station.scenario import load_scenario
 
 from common import write_svgs
 

@@ -12,7 +12,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from ftismc_drake.scenario import SCENARIOS_DIR
+from ftismc_drake.station.scenario import SCENARIOS_DIR
 
 HERE = Path(__file__).resolve().parent
 FAMILIES = ("paper_two_link.py", "three_link.py", "seven_link.py")

@@ -3,8 +3,8 @@ plane, four joints are redundant, and every system of the loop is the one the tw
 uses. `python diagrams/seven_link.py` writes seven_link.svg and seven_link_controller.svg.
 """
 
-from ftismc_drake.builder import build_diagram
-from ftismc_drake.scenario import load_scenario
+from ftismc_drake.station.diagram import build_diagram
+from ftismc_drake.station.scenario import load_scenario
 
 from common import write_svgs
 

@@ -5,8 +5,8 @@ Run `python diagrams/three_link.py` for three_link.svg and three_link_controller
 marked line picks the controller.
 """
 
-from ftismc_drake.builder import build_diagram
-from ftismc_drake.scenario import load_scenario
+from ftismc_drake.station.diagram import build_diagram
+from ftismc_drake.station.scenario import load_scenario
 
 from common import write_svgs
 

@@ -26,8 +26,8 @@ import time
 
 RUN = """
 import json, sys
-from ftismc_drake.scenario import load_scenario, apply_overrides
-from ftismc_drake.builder import simulate
+from ftismc_drake.station.scenario import load_scenario, apply_overrides
+from ftismc_drake.runs.simulate import simulate
 name, mode, duration = sys.argv[1], sys.argv[2], float(sys.argv[3])
 s = apply_overrides(load_scenario(None), "{control: {mode: %s}}" % mode)
 r = simulate(s, name, duration=duration).summary

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 from pydrake.multibody.plant import MultibodyPlant
 
-from ftismc_drake.arm import make_model_plant
-from ftismc_drake.scenario import Scenario, load_scenario
+from ftismc_drake.arms.plant import make_model_plant
+from ftismc_drake.station.scenario import Scenario, load_scenario
 
 
 @pytest.fixture

@@ -3,7 +3,8 @@
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
-from ftismc_drake.builder import build_diagram, collect_logs, initial_state
+from ftismc_drake.station.diagram import build_diagram
+from ftismc_drake.runs.simulate import collect_logs, initial_state
 
 
 def run_built(scenario, controller, duration):

@@ -10,13 +10,14 @@ from pydrake.common.value import AbstractValue
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.multibody.tree import RevoluteJoint, SpatialInertia
 
-from ftismc_drake.arm import make_model_plant, moving_mass
-from ftismc_drake.builder import build_diagram, simulate, task_selection
-from ftismc_drake.controllers import PostureGains
-from ftismc_drake.controllers.torque import TaskForceToTorque
-from ftismc_drake.models import model_path
-from ftismc_drake.scenario import Scenario, load_scenario
-from ftismc_drake.task_space import TaskKinematics
+from ftismc_drake.arms.plant import make_model_plant, moving_mass
+from ftismc_drake.station.diagram import build_diagram, task_selection
+from ftismc_drake.runs.simulate import simulate
+from ftismc_drake.systems.controllers import PostureGains
+from ftismc_drake.systems.controllers.torque import TaskForceToTorque
+from ftismc_drake.arms.models import model_path
+from ftismc_drake.station.scenario import Scenario, load_scenario
+from ftismc_drake.systems.task_space import TaskKinematics
 
 # The split of each three-link body into its rod and tip sphere, kg (the model's comments).
 THREE_LINK_PARTS = {"link1": (0.3, 1.2), "link2": (0.25, 0.8), "link3": (0.2, 0.6)}

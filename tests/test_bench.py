@@ -2,7 +2,7 @@
 
 import json
 
-from ftismc_drake.bench import anchor_diagram
+from ftismc_drake.studies.bench import anchor_diagram
 from ftismc_drake.cli import main
 
 

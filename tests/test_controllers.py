@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from ftismc_drake.builder import build_diagram, simulate
-from ftismc_drake.controllers import (
+from ftismc_drake.station.diagram import build_diagram
+from ftismc_drake.runs.simulate import simulate
+from ftismc_drake.systems.controllers import (
     CONTROLLER_NAMES,
     BspGains,
     IntegralSlidingModeLayer,
@@ -17,10 +18,10 @@ from ftismc_drake.controllers import (
     build_controller,
     make_layer,
 )
-from ftismc_drake.disturbance import eq35
-from ftismc_drake.controllers.bsp import stabilizing_function
-from ftismc_drake.switching import sig, sig_derivative
-from ftismc_drake.validation import ConfigError
+from ftismc_drake.systems.disturbance import eq35
+from ftismc_drake.systems.controllers.bsp import stabilizing_function
+from ftismc_drake.systems.switching import sig, sig_derivative
+from ftismc_drake.util.validation import ConfigError
 
 from helpers import run_built, task_errors
 

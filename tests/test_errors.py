@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 from ftismc_drake import cli
-from ftismc_drake.builder import simulate
-from ftismc_drake.controllers import CONTROLLER_NAMES
-from ftismc_drake.io import write_summary
-from ftismc_drake.preflight import admittance_offset, check_scenario
-from ftismc_drake.scenario import apply_overrides, load_scenario
-from ftismc_drake.validation import ConfigError
+from ftismc_drake.runs.simulate import simulate
+from ftismc_drake.systems.controllers import CONTROLLER_NAMES
+from ftismc_drake.runs.io import write_summary
+from ftismc_drake.station.preflight import admittance_offset, check_scenario
+from ftismc_drake.station.scenario import apply_overrides, load_scenario
+from ftismc_drake.util.validation import ConfigError
 
 
 def run_cli(capsys, *argv):
@@ -235,18 +235,23 @@ def test_the_monitor_does_not_change_the_run(paper, mode, period):
 
 
 def test_monitor_period_is_a_multiple_of_the_log_period(paper):
-    from ftismc_drake.monitor import monitor_event_period, monitor_period
+    from ftismc_drake.station.diagram import monitor_limits
+    from ftismc_drake.systems.monitor import monitor_event_period
 
-    assert monitor_period(apply_overrides(paper, "{safety: {monitor_period: 0.0101}}")) == pytest.approx(0.011)
-    assert monitor_event_period(apply_overrides(paper, "{safety: {monitor_period: 0.0101}}")) == paper.metrics.log_period
-    assert monitor_event_period(paper) == monitor_period(paper) == pytest.approx(0.01)
-    assert monitor_period(apply_overrides(paper, "{safety: {monitor_period: 0.0001}}")) == pytest.approx(0.001)
-    assert monitor_period(apply_overrides(paper, "{arm: {torque_limit: [5.0, 5.0]}, safety: {torque_limit_action: fail}}")) \
+    def limits(text=None):
+        return monitor_limits(apply_overrides(paper, text) if text else paper)
+
+    odd = limits("{safety: {monitor_period: 0.0101}}")
+    assert odd.period == pytest.approx(0.011)
+    assert monitor_event_period(odd.log_period, odd.every) == paper.metrics.log_period
+    assert monitor_event_period(limits().log_period, limits().every) == limits().period == pytest.approx(0.01)
+    assert limits("{safety: {monitor_period: 0.0001}}").period == pytest.approx(0.001)
+    assert limits("{arm: {torque_limit: [5.0, 5.0]}, safety: {torque_limit_action: fail}}").period \
         == pytest.approx(paper.metrics.log_period)
 
 
 def test_a_non_finite_state_is_refused_by_the_task_model(paper):
-    from ftismc_drake.builder import build_diagram
+    from ftismc_drake.station.diagram import build_diagram
 
     kin = build_diagram(paper, "ctc").kinematics
     with pytest.raises(FloatingPointError, match="non-finite joint state"):
@@ -323,7 +328,7 @@ def test_write_summary_keeps_the_file_only_when_just_the_timing_differs(tmp_path
 
 
 def test_every_writer_in_the_package_goes_through_io():
-    """Files are written only by ftismc_drake.io (temporary name, then rename). Appending to a
+    """Files are written only by ftismc_drake.runs.io (temporary name, then rename). Appending to a
     journal is allowed: an append cannot damage what is already in the file (docs/robustness.md)."""
     import re
     from pathlib import Path

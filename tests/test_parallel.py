@@ -2,10 +2,10 @@
 
 import numpy as np
 
-from ftismc_drake.builder import simulate
-from ftismc_drake.io import VOLATILE_SUMMARY_KEYS
-from ftismc_drake.parallel import run_jobs
-from ftismc_drake.scenario import load_scenario
+from ftismc_drake.runs.simulate import simulate
+from ftismc_drake.runs.io import VOLATILE_SUMMARY_KEYS
+from ftismc_drake.runs.parallel import run_jobs
+from ftismc_drake.station.scenario import load_scenario
 
 DURATION = 0.3  # s: past the first transient, long enough for sign switching to chatter
 

@@ -7,8 +7,8 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import SymbolicVectorSystem
 from scipy.integrate import solve_ivp
 
-from ftismc_drake.disturbance import LumpedDisturbance, eq35
-from ftismc_drake.task_space import TaskKinematics, TaskSelection
+from ftismc_drake.systems.disturbance import LumpedDisturbance, eq35
+from ftismc_drake.systems.task_space import TaskKinematics, TaskSelection
 
 M1, M2, L1, L2, G = 1.5, 1.0, 0.3, 0.3, 9.81
 

@@ -8,10 +8,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pydrake.common.yaml import yaml_load_typed
 
-from ftismc_drake.preflight import admittance_offset
-from ftismc_drake.scenario import Scenario, apply_overrides, dump_scenario, load_scenario
-from ftismc_drake.switching import saturation, sig, sig_c1, sig_c1_derivative, sig_derivative, switch
-from ftismc_drake.validation import ConfigError, _schema_fields
+from ftismc_drake.station.preflight import admittance_offset
+from ftismc_drake.station.scenario import Scenario, apply_overrides, dump_scenario, load_scenario
+from ftismc_drake.systems.switching import saturation, sig, sig_c1, sig_c1_derivative, sig_derivative, switch
+from ftismc_drake.util.validation import ConfigError, _schema_fields
 
 xs = st.floats(min_value=-1e3, max_value=1e3, allow_nan=False)
 fractional = st.floats(min_value=0.05, max_value=1.0)  # 0 < a <= 1, as alpha, m, p
@@ -185,7 +185,7 @@ def test_admittance_offset_matches_an_independent_solution(mbk, a):
     """
     from scipy.integrate import solve_ivp
 
-    from ftismc_drake.human_force import push_profile
+    from ftismc_drake.systems.human_force import push_profile
 
     m, b, k = mbk
     scenario = apply_overrides(PAPER, f"{{admittance: {{mass: [{m}, {m}], damping: [{b}, {b}], stiffness: [{k}, {k}]}}, "

@@ -7,8 +7,8 @@ import json
 import pytest
 
 from ftismc_drake.cli import main
-from ftismc_drake.controllers import TABLE1_CONTROLLERS
-from ftismc_drake.reproduce import PAPER_TABLE1, RANKING_CLAIMS, TABLE_COLUMNS
+from ftismc_drake.systems.controllers import TABLE1_CONTROLLERS
+from ftismc_drake.studies.reproduce import PAPER_TABLE1, RANKING_CLAIMS, TABLE_COLUMNS
 
 SHORT = "duration: 1.2"
 FIGURES = ("fig04_reference.png", "fig05_human_force.png", "fig06_trajectories.png",

@@ -9,10 +9,10 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, SymbolicVectorSystem
 from scipy.integrate import solve_ivp
 
-from ftismc_drake.admittance import AdmittanceFilter
-from ftismc_drake.arm import make_model_plant
-from ftismc_drake.human_force import HumanForce, push_profile, push_profile_expression
-from ftismc_drake.trajectory import DesiredTrajectory
+from ftismc_drake.systems.admittance import AdmittanceFilter
+from ftismc_drake.arms.plant import make_model_plant
+from ftismc_drake.systems.human_force import HumanForce, push_profile, push_profile_expression
+from ftismc_drake.systems.trajectory import DesiredTrajectory
 
 
 def eq36(t, a):

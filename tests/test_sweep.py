@@ -6,7 +6,7 @@ import csv
 import pytest
 
 from ftismc_drake import cli
-from ftismc_drake.sweep import (
+from ftismc_drake.runs.sweep import (
     SweepSpec,
     SweepTable,
     comparable,
@@ -14,7 +14,7 @@ from ftismc_drake.sweep import (
     plan,
     run_sweep,
 )
-from ftismc_drake.validation import ConfigError
+from ftismc_drake.util.validation import ConfigError
 
 DURATION = 0.3
 

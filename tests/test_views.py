@@ -57,7 +57,7 @@ def test_plot_of_a_folder_without_a_log_is_a_one_line_error(tmp_path, capsys):
 def test_every_standard_figure_labels_its_axes_with_units(animated_run):
     import numpy as np
 
-    from ftismc_drake import plotting
+    from ftismc_drake.studies import plotting
 
     run_dir, _ = animated_run
     with np.load(run_dir / "log.npz") as data:
@@ -74,7 +74,7 @@ def test_every_standard_figure_labels_its_axes_with_units(animated_run):
 def test_long_lines_are_drawn_as_their_min_max_envelope():
     import numpy as np
 
-    from ftismc_drake.plotting import envelope
+    from ftismc_drake.studies.plotting import envelope
 
     rng = np.random.default_rng(3)
     t = np.arange(30_001) * 1e-3

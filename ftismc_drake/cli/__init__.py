@@ -1,0 +1,66 @@
+"""The `ftismc` command line: one subcommand per module in this package.
+
+Exit status: 0 done; 1 a simulation failed (its partial log.npz and a summary.json with
+"status": "failed" are written); 2 bad input (one line on stderr naming the field; --debug
+shows the traceback); 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import traceback
+
+from ftismc_drake.util.validation import ConfigError
+
+# Each module defines add_arguments(parser) and main(args) -> int.
+COMMANDS = {
+    "run": "run one controller on a scenario; writes log.npz, summary.json and its figures",
+    "reproduce": "rerun the paper's Table 1 study and its figures",
+    "bench": "benchmark every controller against Drake's C++ InverseDynamicsController",
+    "sweep": "run a grid or random sweep over scenario fields",
+    "plot": "redraw the standard figures from a saved log.npz",
+}
+
+
+class UsageError(Exception):
+    """Bad input from the user: printed as one line, exit status 2."""
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="ftismc", description=__doc__)
+    parser.add_argument("--debug", action="store_true", help="show full tracebacks on errors")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name, help_text in COMMANDS.items():
+        try:
+            module = importlib.import_module(f"ftismc_drake.cli.{name}")
+        except ModuleNotFoundError as err:
+            if err.name != f"ftismc_drake.cli.{name}":
+                raise
+            continue
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                       help="show full tracebacks on errors")
+        module.add_arguments(p)
+        p.set_defaults(_main=module.main)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return int(args._main(args) or 0)
+    except (ConfigError, UsageError, FileNotFoundError, ValueError, RuntimeError) as err:
+        if getattr(args, "debug", False):
+            traceback.print_exc()
+        message = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        print(f"ftismc: error: {message}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("ftismc: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

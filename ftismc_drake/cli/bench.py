@@ -1,0 +1,44 @@
+"""`ftismc bench`: every controller's cost per derivative evaluation against Drake's C++
+InverseDynamicsController on the same plant (a benchmark that prints; nothing is asserted)."""
+
+from __future__ import annotations
+
+import argparse
+
+from ftismc_drake.studies.bench import BENCH_CONTROLLERS, run_bench, table
+from ftismc_drake.systems.controllers.base import MODES
+from ftismc_drake.runs.io import write_json
+from ftismc_drake.cli.common import check_controller, scenario_from_args
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", default=None,
+                        help="scenario YAML (default: the paper's, ftismc_drake/scenarios/paper.yaml)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="YAML",
+                        help="YAML overriding scenario fields, e.g. --set 'control: {rate_hz: 500.0}'")
+    parser.add_argument("--controllers", default=",".join(BENCH_CONTROLLERS),
+                        help="comma-separated controllers (default: Table 1's, bsp, ftismc_singular_bsp)")
+    parser.add_argument("--modes", default=",".join(MODES), help="comma-separated: continuous,discrete")
+    parser.add_argument("--duration", type=float, default=None, help="simulated time per run, s (default: the scenario's)")
+    parser.add_argument("--repeats", type=int, default=3, help="runs of each; the minimum is reported (default 3)")
+    parser.add_argument("--out", default=None, help="write the results as JSON to this file")
+
+
+def main(args: argparse.Namespace) -> int:
+    names = [check_controller(n.strip()) for n in args.controllers.split(",") if n.strip()]
+    modes = [m.strip() for m in args.modes.split(",") if m.strip()]
+    if not names or not modes:
+        raise ValueError("--controllers and --modes must each name at least one")
+    scenario = scenario_from_args(args)  # --duration becomes the scenario's duration
+    result = run_bench(scenario, controllers=names, modes=modes,
+                       repeats=args.repeats, progress=lambda msg: print(msg, flush=True))
+    print()
+    print(table(result))
+    print(f"\nanchor: {result['anchor_us_per_eval']:.2f} us per derivative evaluation "
+          f"(Drake's C++ InverseDynamicsController), {result['anchor_with_environment_us_per_eval']:.2f} us "
+          f"with the scenario's push and disturbance; machine: {result['machine']['cpu']}, "
+          f"{result['machine']['cores']} cores")
+    if args.out:
+        write_json(args.out, result)
+        print(f"wrote {args.out}")
+    return 0

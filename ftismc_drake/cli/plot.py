@@ -1,0 +1,40 @@
+"""`ftismc plot DIR`: redraws the standard figures of a run from its saved DIR/log.npz."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ftismc_drake.studies.plotting import save_run_figures
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("dir", help="a run's output folder (holding log.npz, as `ftismc run` writes it)")
+    parser.add_argument("--out", default=None, help="folder for the PNGs (default: DIR)")
+
+
+def load_logs(path: Path) -> dict[str, np.ndarray]:
+    with np.load(path) as data:
+        return {key: data[key] for key in data.files}
+
+
+def main(args: argparse.Namespace) -> int:
+    folder = Path(args.dir)
+    log = folder / "log.npz"
+    if not log.is_file():
+        raise FileNotFoundError(f"no log.npz in {folder} (write one with `ftismc run --out {folder}`)")
+    logs = load_logs(log)
+    missing = {"t", "x", "x_r", "x_d", "f_e", "u", "tau"} - set(logs)
+    if missing:
+        raise ValueError(f"{log} lacks the signals {', '.join(sorted(missing))}")
+    title = ""
+    summary = folder / "summary.json"
+    if summary.is_file():
+        s = json.loads(summary.read_text(encoding="utf-8"))
+        title = f"{s.get('controller', '?')} on {s.get('scenario', '?')}"
+    for path in save_run_figures(logs, Path(args.out) if args.out else folder, title=title):
+        print(path)
+    return 0

@@ -1,0 +1,42 @@
+"""`ftismc reproduce`: the paper's Table 1 study, its figures and the ranking check."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ftismc_drake.systems.controllers import TABLE1_CONTROLLERS
+from ftismc_drake.studies.reproduce import claim_verdicts, run_study
+from ftismc_drake.cli.common import add_scenario_arguments, check_controller, scenario_from_args
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_scenario_arguments(parser)
+    parser.add_argument("--out", default="results/paper",
+                        help="output folder (default: results/paper)")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="parallel simulation processes (default: one per core)")
+    parser.add_argument("--controllers", default=",".join(TABLE1_CONTROLLERS),
+                        help="comma-separated subset of the Table 1 controllers to run")
+    parser.add_argument("--force", action="store_true",
+                        help="rerun every controller even if a saved run matches the scenario")
+    parser.add_argument("--no-figures", dest="figures", action="store_false",
+                        help="write the tables only")
+
+
+def main(args: argparse.Namespace) -> int:
+    scenario = scenario_from_args(args)
+    names = [check_controller(n.strip()) for n in args.controllers.split(",") if n.strip()]
+    if not names:
+        raise ValueError("--controllers names no controller")
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    out = Path(args.out)
+    study = run_study(scenario, out, controllers=names, workers=args.workers, force=args.force,
+                      figures=args.figures, progress=lambda msg: print(msg, flush=True))
+    verdicts = claim_verdicts(study.pairs)
+    held = sum(v["holds"] for v in verdicts)
+    print(f"ranking: {held} of {len(verdicts)} claim checks hold (see {out / 'table1.md'})")
+    print(f"wrote {len(study.files)} files to {out} in {study.wall_s:.1f} s "
+          f"({len(study.ran)} run, {len(study.reused)} reused)")
+    return 0

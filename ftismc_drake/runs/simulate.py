@@ -1,0 +1,148 @@
+"""Runs a scenario's diagram with Drake's Simulator and scores it."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+
+from ftismc_drake.runs.metrics import saturated_fraction, tracking_summary
+from ftismc_drake.runs.uncertainty import lumped_uncertainty
+from ftismc_drake.station import preflight
+from ftismc_drake.station.diagram import (
+    BeforeBuild,
+    BuiltDiagram,
+    ControllerFactory,
+    build_diagram,
+)
+from ftismc_drake.station.scenario import Scenario
+from ftismc_drake.systems.monitor import RUN_FAILURES, describe
+
+
+@dataclass
+class SimulationResult:
+    """Logs and scores of one run.
+
+    logs: arrays keyed t, q, v, vdot, x, x_r, xdot_r, xddot_r, x_d, f_e, u, tau [, sigma, u0]; signals are (dim x samples).
+    summary: the JSON-ready scores (see `summarize`).
+    """
+
+    logs: dict[str, np.ndarray]
+    summary: dict
+
+
+def initial_state(scenario: Scenario, n: int) -> np.ndarray:
+    v0 = np.asarray(scenario.arm.v0 or np.zeros(n), dtype=float)
+    return np.concatenate([np.asarray(scenario.arm.q0, dtype=float), v0])
+
+
+def collect_logs(built: BuiltDiagram, context) -> dict[str, np.ndarray]:
+    """Splits the stacked log into its signals and adds the true task position x computed from the
+    simulated arm."""
+    d = built.task.dim
+    log = built.log.FindLog(context)
+    data = log.data()
+    logs = {"t": log.sample_times().copy()}
+    for key, rows in built.log_layout.items():
+        logs[key] = data[rows].copy()
+    n = built.plant.num_positions()
+    state = logs.pop("state")
+    logs["q"], logs["v"] = state[:n], state[n:]
+    ref, des = logs.pop("reference"), logs.pop("desired")
+    logs["x_r"], logs["x_d"] = ref[:d], des[:d]
+    logs["xdot_r"], logs["xddot_r"] = ref[d : 2 * d], ref[2 * d :]
+    logs["x"] = np.column_stack([built.kinematics.position(q) for q in logs["q"].T]) if logs["q"].size else np.zeros((d, 0))
+    return logs
+
+
+def simulate(
+    scenario: Scenario,
+    controller: str | ControllerFactory,
+    *,
+    duration: float | None = None,
+    before_build: BeforeBuild | None = None,
+) -> SimulationResult:
+    """Builds and runs the scenario with Drake's Simulator; returns logs and scores."""
+    built = build_diagram(scenario, controller, before_build=before_build)
+    duration = scenario.duration if duration is None else float(duration)
+    simulator = Simulator(built.diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    context = simulator.get_mutable_context()
+    plant_context = built.plant.GetMyMutableContextFromRoot(context)
+    built.plant.SetPositionsAndVelocities(plant_context, initial_state(scenario, built.plant.num_velocities()))
+    safety = scenario.safety
+    report = preflight.check(scenario, built.kinematics, duration) if safety.preflight else None
+    failure = None
+    start, cpu_start = time.perf_counter(), time.process_time()
+    try:
+        simulator.Initialize()
+        simulator.AdvanceTo(duration)
+    except RUN_FAILURES as err:  # the logs up to here are kept; the summary says what happened
+        failure = describe(built.diagram, context, built.controller_name, err)
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
+    logs = collect_logs(built, context)
+    scored = finite_prefix(logs) if failure else logs
+    summary = summarize(scenario, built.controller_name, scored, duration)
+    summary.update(assumption1(scenario, built, scored))
+    summary.update(torque_saturation(scenario, logs))
+    summary.update(
+        steps=int(simulator.get_num_steps_taken()),
+        derivative_evaluations=int(simulator.get_integrator().get_num_derivative_evaluations()),
+        wall_s=round(wall, 3),
+        cpu_s=round(cpu, 3),  # this process's CPU seconds: steadier than wall_s on a shared machine
+        status="failed" if failure else "ok",
+        simulated_s=float(context.get_time()),
+        preflight=report.as_dict() if report else None,
+    )
+    if failure:
+        summary["failure"] = failure
+    return SimulationResult(logs, summary)
+
+
+def finite_prefix(logs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The logged samples before the first one in which any signal is NaN or Inf (a failed run
+    is scored over these)."""
+    t = logs["t"]
+    good = np.ones(t.size, dtype=bool)
+    for key, value in logs.items():
+        if key != "t" and value.ndim == 2 and value.shape[1] == t.size:
+            good &= np.all(np.isfinite(value), axis=0)
+    end = int(np.argmin(good)) if not np.all(good) else t.size
+    return {key: (value[..., :end] if value.shape[-1] == t.size else value) for key, value in logs.items()}
+
+
+def torque_saturation(scenario: Scenario, logs: dict[str, np.ndarray]) -> dict:
+    """Whether and how long each joint's commanded torque exceeded arm.torque_limit."""
+    limit = scenario.arm.torque_limit
+    if not limit:
+        return {"torque_limit": None}
+    fraction = saturated_fraction(logs["tau_cmd"], limit)
+    return {"torque_limit": [float(v) for v in limit], "torque_limit_action": scenario.safety.torque_limit_action,
+            "saturated_fraction": fraction, "torque_saturated": any(f > 0 for f in fraction)}
+
+
+def assumption1(scenario: Scenario, built: BuiltDiagram, logs: dict[str, np.ndarray]) -> dict:
+    """max_t |Psi_i(t)| along the run against rho (Assumption 1, eq 6)."""
+    _, psi = lumped_uncertainty(built, logs)
+    peak = [float(v) for v in np.max(np.abs(psi), axis=1)] if psi.size else []
+    rho = float(scenario.gains.switching.rho)
+    return {"max_abs_psi": peak, "rho": rho, "assumption1_holds": bool(peak and max(peak) <= rho)}
+
+
+def summarize(scenario: Scenario, controller: str, logs: dict[str, np.ndarray], duration: float) -> dict:
+    e = logs["x"] - logs["x_r"]
+    h = scenario.human
+    pushes = any(a != 0.0 for a in h.amplitudes)
+    summary = {"controller": controller, "scenario": scenario.name, "mode": scenario.control.mode,
+               "switching": scenario.control.switching_kind(scenario.gains.switching.kind),
+               "duration": duration}
+    summary.update(
+        tracking_summary(
+            logs["t"], e, logs["tau"], band=scenario.metrics.settling_band,
+            window_start=scenario.metrics.rmse_after,
+            settle_until=h.t_on if pushes and h.t_on < duration else None,
+        )
+    )
+    return summary

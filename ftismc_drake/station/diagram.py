@@ -1,0 +1,251 @@
+"""Builds the paper's diagram (DESIGN.md) for a scenario and a controller, and simulates it."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from pydrake.geometry import SceneGraph
+from pydrake.multibody.plant import (
+    AddMultibodyPlant,
+    MultibodyPlant,
+    MultibodyPlantConfig,
+)
+from pydrake.multibody.tree import FrameIndex
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import (
+    LogVectorOutput,
+    Multiplexer,
+    Saturation,
+    VectorLogSink,
+)
+
+from ftismc_drake.arms.plant import (
+    add_arm,
+    add_payload,
+    make_model_plant,
+    set_joint_damping,
+)
+from ftismc_drake.station.scenario import Scenario
+from ftismc_drake.systems.admittance import AdmittanceFilter
+from ftismc_drake.systems.controllers import Gains, make_controller, split_name
+from ftismc_drake.systems.controllers.base import Execution
+from ftismc_drake.systems.disturbance import LumpedDisturbance
+from ftismc_drake.systems.human_force import HumanForce
+from ftismc_drake.systems.monitor import MonitorLimits, RunMonitor
+from ftismc_drake.systems.task_space import TaskKinematics, TaskSelection
+from ftismc_drake.systems.trajectory import DesiredTrajectory
+from ftismc_drake.util.validation import ConfigError
+
+# A controller factory takes what a controller needs and returns a diagram with the port
+# contract of `controllers.build_controller`; a registered name is the usual way to get one.
+ControllerFactory = Callable[[Gains, MultibodyPlant, TaskSelection, Execution, np.ndarray], Diagram]
+
+# Called with (builder, plant, scene_graph) just before Build, to add systems that only watch
+# the loop (a Meshcat visualizer, extra loggers) without changing it.
+BeforeBuild = Callable[[DiagramBuilder, MultibodyPlant, SceneGraph], None]
+
+
+@dataclass
+class BuiltDiagram:
+    """The pieces of a built scenario diagram that callers need to run and read it."""
+
+    diagram: Diagram
+    plant: MultibodyPlant
+    scene_graph: SceneGraph
+    model_plant: MultibodyPlant
+    controller: Diagram
+    controller_name: str
+    task: TaskSelection
+    kinematics: TaskKinematics
+    log: VectorLogSink
+    log_layout: dict[str, slice]
+    systems: dict = field(default_factory=dict)
+    monitor: RunMonitor | None = None
+
+
+def task_selection(scenario: Scenario, plant: MultibodyPlant) -> TaskSelection:
+    """The task of the scenario; an empty task_origin is the initial end-effector position."""
+    a = scenario.arm
+    origin = tuple(a.task_origin)
+    task = TaskSelection(a.ee_frame, tuple(a.ee_point), tuple(a.task_axes), (0.0,) * len(a.task_axes))
+    if not origin:
+        origin = tuple(TaskKinematics(plant, task).position(np.asarray(a.q0, dtype=float)))
+    return TaskSelection(a.ee_frame, tuple(a.ee_point), tuple(a.task_axes), origin)
+
+
+def add_world(builder: DiagramBuilder, scenario: Scenario, plant: MultibodyPlant, task: TaskSelection) -> dict:
+    """Adds what acts on the simulated arm besides its controller and connects it to `plant`:
+    the human push (eq 36, as a spatial force at the end effector) and, when enabled, the lumped
+    disturbance (eq 35). Returns {"human": HumanForce[, "disturbance": LumpedDisturbance]}; the
+    push's `task_force` output is left for the caller (the admittance filter)."""
+    a, h = scenario.arm, scenario.human
+    human = builder.AddNamedSystem(
+        "human_force",
+        HumanForce(plant, a.ee_frame, a.ee_point, task.selector(), h.amplitudes, h.t_on, h.t_off, h.ramp),
+    )
+    builder.Connect(human.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
+    world = {"human": human}
+    if scenario.disturbance.enabled:
+        d = scenario.disturbance
+        dist = builder.AddNamedSystem(
+            "lumped_disturbance", LumpedDisturbance(plant.num_velocities(), d.joints, d.scale)
+        )
+        builder.Connect(plant.get_state_output_port(), dist.get_input_port())
+        builder.Connect(dist.get_output_port(), plant.get_applied_generalized_force_input_port())
+        world["disturbance"] = dist
+    return world
+
+
+def execution_of(scenario: Scenario) -> Execution:
+    return Execution(scenario.control.mode, 1.0 / scenario.control.rate_hz)
+
+
+def effective_gains(scenario: Scenario) -> Gains:
+    """The scenario's gains with the switching function that the execution mode simulates."""
+    kind = scenario.control.switching_kind(scenario.gains.switching.kind)
+    if kind == scenario.gains.switching.kind:
+        return scenario.gains
+    switching = dataclasses.replace(scenario.gains.switching, kind=kind)
+    return dataclasses.replace(scenario.gains, switching=switching)
+
+
+def build_diagram(
+    scenario: Scenario,
+    controller: str | ControllerFactory,
+    *,
+    builder: DiagramBuilder | None = None,
+    before_build: BeforeBuild | None = None,
+) -> BuiltDiagram:
+    """The full closed loop: trajectory -> admittance -> controller -> arm, with the human push,
+    the lumped disturbance, the run monitor and one logger for every signal. `controller` is a registered name
+    (see `controllers.CONTROLLER_NAMES`) or a factory with the controller port contract.
+    """
+    scenario.validate()
+    if isinstance(controller, str):
+        split_name(controller)  # unknown names fail before anything is built
+    builder = builder or DiagramBuilder()
+    a, mm = scenario.arm, scenario.mismatch
+    plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.0), builder)
+    add_arm(plant, a.model)
+    if mm.payload_kg > 0:
+        add_payload(plant, a.ee_frame, mm.payload_kg, mm.payload_point)
+    if mm.joint_friction:
+        set_joint_damping(plant, mm.joint_friction)
+    plant.Finalize()
+    n = plant.num_velocities()
+    q0 = np.asarray(a.q0, dtype=float)
+    if q0.size != plant.num_positions():
+        raise ConfigError("arm.q0", f"must have {plant.num_positions()} entries for {a.model}, got {q0.size}")
+    if a.v0 and len(a.v0) != n:
+        raise ConfigError("arm.v0", f"must have {n} entries for {a.model} (or none), got {len(a.v0)}")
+    if not plant.HasFrameNamed(a.ee_frame):
+        frames = sorted({plant.get_frame(FrameIndex(i)).name() for i in range(plant.num_frames())} - {"world"})
+        raise ConfigError("arm.ee_frame", f"no frame {a.ee_frame!r} in {a.model}; its frames: {', '.join(frames)}")
+    if mm.joint_friction and len(mm.joint_friction) != n:
+        raise ConfigError("mismatch.joint_friction", f"must have {n} entries for {a.model} (or none), got {len(mm.joint_friction)}")
+    if scenario.disturbance.enabled and not all(0 <= j < n for j in scenario.disturbance.joints):
+        raise ConfigError("disturbance.joints", f"must be joint indices 0..{n - 1} of {a.model}, got {scenario.disturbance.joints}")
+
+    model_plant = make_model_plant(
+        a.model,
+        mass_scale=1.0 + mm.mass_error_percent / 100.0,
+        length_scale=1.0 + mm.length_error_percent / 100.0,
+    )
+    task = task_selection(scenario, plant)
+    kin = TaskKinematics(plant, task)
+    # The controller measures x from where its own model puts the initial end effector, as a
+    # robot computes it from its encoders (docs/arms.md, "Model mismatch"); the same task
+    # unless the model's lengths are wrong.
+    model_task = task_selection(scenario, model_plant)
+    execution = execution_of(scenario)
+    q_posture = np.asarray(scenario.gains.posture.q_posture or a.q0, dtype=float)
+
+    gains = effective_gains(scenario)
+    if isinstance(controller, str):
+        name = controller
+        ctrl = make_controller(name, gains, model_plant, model_task, execution, q_posture)
+    else:
+        ctrl = controller(gains, model_plant, model_task, execution, q_posture)
+        name = ctrl.get_name()
+    builder.AddNamedSystem("controller", ctrl)
+
+    t = scenario.trajectory
+    traj = builder.AddNamedSystem(
+        "desired_trajectory", DesiredTrajectory(t.center, t.radius, t.rate, t.e1, t.e2, t.phase)
+    )
+    world = add_world(builder, scenario, plant, task)
+    human = world["human"]
+    adm = scenario.admittance
+    admittance = builder.AddNamedSystem(
+        "admittance", AdmittanceFilter(adm.mass, adm.damping, adm.stiffness)
+    )
+    builder.Connect(traj.get_output_port(), admittance.GetInputPort("desired"))
+    builder.Connect(human.GetOutputPort("task_force"), admittance.GetInputPort("force"))
+    builder.Connect(admittance.get_output_port(), ctrl.GetInputPort("reference"))
+    builder.Connect(plant.get_state_output_port(), ctrl.GetInputPort("plant_state"))
+
+    tau_port = ctrl.GetOutputPort("generalized_force")
+    if a.torque_limit:
+        if len(a.torque_limit) != n:
+            raise ConfigError("arm.torque_limit", f"must have {n} entries for {a.model} (or none), got {len(a.torque_limit)}")
+        limit = np.asarray(a.torque_limit, dtype=float)
+        sat = builder.AddNamedSystem("torque_limit", Saturation(-limit, limit))
+        builder.Connect(tau_port, sat.get_input_port())
+        tau_port = sat.get_output_port()
+    builder.Connect(tau_port, plant.get_actuation_input_port())
+
+    systems = {"trajectory": traj, "admittance": admittance, **world}
+
+    period = scenario.metrics.log_period
+    sources = {
+        "state": plant.get_state_output_port(),
+        "desired": traj.get_output_port(),
+        "reference": admittance.get_output_port(),
+        "f_e": human.GetOutputPort("task_force"),
+        "u": ctrl.GetOutputPort("task_force"),
+        "tau": tau_port,
+        # The arm's own forward dynamics, so Psi (uncertainty.py) needs no re-simulation.
+        "vdot": plant.get_generalized_acceleration_output_port(),
+    }
+    if a.torque_limit:  # the commanded torque, before the actuators clip it
+        sources["tau_cmd"] = ctrl.GetOutputPort("generalized_force")
+    if ctrl.HasOutputPort("sliding_variable"):
+        sources["sigma"] = ctrl.GetOutputPort("sliding_variable")
+        sources["u0"] = ctrl.GetOutputPort("nominal_task_force")
+    # One logger on the stacked signals: Drake publishes it once per sample, where a logger
+    # per signal cost one publish event each (~2 us apiece at 1 kHz).
+    sizes = [port.size() for port in sources.values()]
+    stack = builder.AddNamedSystem("logged_signals", Multiplexer(sizes))
+    for k, port in enumerate(sources.values()):
+        builder.Connect(port, stack.get_input_port(k))
+    log = LogVectorOutput(stack.get_output_port(), builder, period)
+    log.set_name("log")
+    offsets = np.cumsum([0] + sizes)
+    layout = {key: slice(int(a), int(b)) for key, a, b in zip(sources, offsets[:-1], offsets[1:])}
+    monitor = None
+    if scenario.safety.monitor:
+        monitor = builder.AddNamedSystem("run_monitor", RunMonitor(kin, name, monitor_limits(scenario)))
+        builder.Connect(plant.get_state_output_port(), monitor.GetInputPort("plant_state"))
+        builder.Connect(ctrl.GetOutputPort("generalized_force"), monitor.GetInputPort("commanded_torque"))
+    if before_build is not None:
+        before_build(builder, plant, scene_graph)
+    diagram = builder.Build()
+    diagram.set_name(f"ftismc_{scenario.name}_{name}")
+    return BuiltDiagram(diagram, plant, scene_graph, model_plant, ctrl, name, task, kin, log, layout, systems, monitor)
+
+
+def monitor_limits(scenario: Scenario) -> MonitorLimits:
+    """What the run monitor checks for this scenario (`safety`, `arm.torque_limit`)."""
+    s, limit = scenario.safety, scenario.arm.torque_limit
+    stop_on_torque = bool(limit) and s.torque_limit_action == "fail"
+    return MonitorLimits(
+        log_period=scenario.metrics.log_period,
+        check_period=s.monitor_period,
+        singularity_margin=s.monitor_singularity_margin,
+        torque_limit=tuple(float(v) for v in limit) if stop_on_torque else None,
+        margin_name="safety.monitor_singularity_margin",
+        limit_name="arm.torque_limit",
+    )

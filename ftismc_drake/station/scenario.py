@@ -1,0 +1,317 @@
+"""Scenario dataclasses: every parameter of a study, with units, loadable from YAML.
+
+Loaded with `pydrake.common.yaml.yaml_load_typed`, so unknown keys and wrong types are errors.
+`Scenario.validate()` checks every range before anything is built.
+"""
+
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from pydrake.common.yaml import yaml_dump_typed
+from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
+
+from ftismc_drake.systems.controllers import Gains
+from ftismc_drake.systems.controllers.base import MODES
+from ftismc_drake.systems.task_space import AXIS_INDEX
+from ftismc_drake.util.validation import (
+    ConfigError,
+    load_typed_yaml,
+    require_choice,
+    require_finite,
+    require_length,
+    require_nonnegative,
+    require_positive,
+)
+
+SCENARIOS_DIR = Path(__file__).resolve().parents[1] / "scenarios"
+
+
+@dataclass
+class ArmConfig:
+    """The arm and its task.
+
+    model: model file shipped in ftismc_drake/models (e.g. "two_link.sdf") or a path.
+    ee_frame: name of the end-effector frame in the model.
+    ee_point: tracked point in that frame, m.
+    task_axes: world axes of the task coordinates, e.g. ["x", "z"] for a vertical plane.
+    task_origin: world position (m, per task axis) the task coordinates are measured from;
+        empty means the initial end-effector position, so x(0) = 0 as in Section 4.
+    q0: initial joint angles, rad.  v0: initial joint rates, rad/s (empty means zero).
+    torque_limit: actuator limit per joint, N m (empty means unlimited).
+    """
+
+    model: str = "two_link.sdf"
+    ee_frame: str = "ee"
+    ee_point: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    task_axes: list[str] = field(default_factory=lambda: ["x", "z"])
+    task_origin: list[float] = field(default_factory=list)
+    q0: list[float] = field(default_factory=lambda: [0.5236, 2.0944])
+    v0: list[float] = field(default_factory=list)
+    torque_limit: list[float] = field(default_factory=list)
+
+
+@dataclass
+class MismatchConfig:
+    """How the controller's model of the arm differs from the simulated arm.
+
+    mass_error_percent: model masses = true masses * (1 + this/100).
+    length_error_percent: model lengths = true lengths * (1 + this/100).
+    payload_kg: point mass carried at the end effector by the simulated arm only, kg.
+    payload_point: its position in the end-effector frame, m.
+    joint_friction: viscous friction of the simulated arm only, N m s/rad per joint.
+    """
+
+    mass_error_percent: float = 0.0
+    length_error_percent: float = 0.0
+    payload_kg: float = 0.0
+    payload_point: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    joint_friction: list[float] = field(default_factory=list)
+
+
+@dataclass
+class TrajectoryConfig:
+    """Desired path x_d = center + radius (cos(rate t + phase) e1 + sin(rate t + phase) e2).
+
+    center: m, per task axis.  radius: m.  rate: rad/s.  phase: rad.
+    e1, e2: orthonormal task-space directions spanning the circle's plane.
+    """
+
+    center: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    radius: float = 0.14
+    rate: float = 0.5
+    phase: float = 0.0
+    e1: list[float] = field(default_factory=lambda: [1.0, 0.0])
+    e2: list[float] = field(default_factory=lambda: [0.0, 1.0])
+
+
+@dataclass
+class HumanForceConfig:
+    """The human push of eq 36: f_e = a (1 - cos) ramp, 2a hold, (1 + cos) release.
+
+    amplitudes: a_i per task axis, N (the push peaks at 2 a_i); the paper gives none.
+    t_on: push starts, s.  t_off: push has ended, s.  ramp: rise and fall time, s.
+    """
+
+    amplitudes: list[float] = field(default_factory=lambda: [5.0, 5.0])
+    t_on: float = 10.0
+    t_off: float = 21.0
+    ramp: float = 1.0
+
+
+@dataclass
+class AdmittanceConfig:
+    """Admittance of eq 10 per task axis: k_m mass (kg), k_b damping (N s/m), k_k stiffness (N/m)."""
+
+    mass: list[float] = field(default_factory=lambda: [20.0, 20.0])
+    damping: list[float] = field(default_factory=lambda: [20.0, 20.0])
+    stiffness: list[float] = field(default_factory=lambda: [100.0, 100.0])
+
+
+@dataclass
+class DisturbanceConfig:
+    """The lumped disturbance F(q) of eq 35 on two joints of the simulated arm.
+
+    enabled: apply it.  joints: the two joint indices (q1, q2 of eq 35).  scale: multiplier.
+    """
+
+    enabled: bool = True
+    joints: list[int] = field(default_factory=lambda: [0, 1])
+    scale: float = 1.0
+
+
+@dataclass
+class ControlConfig:
+    """Execution of the controller.
+
+    mode: "discrete" (sampled at rate_hz, zero-order hold: the sign function is simulated as a
+        real controller computer applies it) or "continuous" (integral states integrated by the
+        error-controlled integrator).
+    rate_hz: controller sample rate in discrete mode, Hz.
+    continuous_switching: what gains.switching.kind "sign" becomes in continuous mode:
+        "saturation" (boundary layer of width gains.switching.phi) or "sign". An
+        error-controlled integrator cannot step across a discontinuity that the sliding variable
+        crosses continuously, so "sign" in continuous mode shrinks the step to the integrator's
+        floor and a 30 s run takes hours; discrete mode simulates sign faithfully.
+    """
+
+    mode: str = "discrete"
+    rate_hz: float = 1000.0
+    continuous_switching: str = "saturation"
+
+    def switching_kind(self, configured: str) -> str:
+        """The switching function actually simulated for a configured gains.switching.kind."""
+        if self.mode == "continuous" and configured == "sign":
+            return self.continuous_switching
+        return configured
+
+
+@dataclass
+class MetricsConfig:
+    """How results are scored.
+
+    settling_band: half-width of the band the task error must settle into, m.
+    rmse_after: start of the windowed RMSE, s (the transient before it is excluded).
+    log_period: sample period of every logged signal, s.
+    """
+
+    settling_band: float = 1e-3
+    rmse_after: float = 1.0
+    log_period: float = 1e-3
+
+
+TORQUE_LIMIT_ACTIONS = ("saturate", "fail")
+
+
+@dataclass
+class SafetyConfig:
+    """Checks before and while simulating (ftismc_drake/preflight.py, monitor.py;
+    docs/robustness.md).
+
+    preflight: check before simulating that the reference path x_r = x_d + xi (the desired
+        path plus the admittance offset the scripted push causes) is reachable, inside the
+        workspace margin and away from singular configurations, and that q0 is not singular.
+    workspace_margin: every reference point must lie at least this far inside the arm's reach
+        (distance from the first joint, on the task axes), m.
+    singularity_margin: least allowed smallest singular value of the task Jacobian, at q0 and
+        at the inverse-kinematics solution of every checked reference point, m/rad.
+    check_period: time between checked reference points, s.
+    monitor: watch the run (a `monitor.RunMonitor` system in the diagram): stop it on NaN/Inf in
+        the arm's state or the torque, a near-singular Jacobian, or (with torque_limit_action
+        "fail") a torque beyond the limit.
+    monitor_singularity_margin: the run stops when the smallest singular value of the arm's task
+        Jacobian falls below this, m/rad.
+    monitor_period: simulated time between two checks, s; rounded up to a multiple of
+        metrics.log_period (the log period itself with torque_limit_action "fail"). Between
+        checks a non-finite state stops the run where the controller or the integrator meets it.
+    torque_limit_action: with arm.torque_limit set, "saturate" (the actuators clip the commanded
+        torque; the summary reports the fraction of time each joint saturated) or "fail" (the
+        run stops the first time a commanded torque exceeds its limit).
+    """
+
+    preflight: bool = True
+    workspace_margin: float = 0.02
+    singularity_margin: float = 0.03
+    check_period: float = 0.05
+    monitor: bool = True
+    monitor_singularity_margin: float = 0.005
+    monitor_period: float = 0.01
+    torque_limit_action: str = "saturate"
+
+    def validate(self, prefix: str) -> None:
+        require_nonnegative(f"{prefix}.workspace_margin", self.workspace_margin)
+        require_nonnegative(f"{prefix}.singularity_margin", self.singularity_margin)
+        require_positive(f"{prefix}.check_period", self.check_period)
+        require_nonnegative(f"{prefix}.monitor_singularity_margin", self.monitor_singularity_margin)
+        require_positive(f"{prefix}.monitor_period", self.monitor_period)
+        require_choice(f"{prefix}.torque_limit_action", self.torque_limit_action, TORQUE_LIMIT_ACTIONS)
+
+
+@dataclass
+class Scenario:
+    """One study: arm, signals, controller gains, execution, simulator and scoring."""
+
+    name: str = "paper"
+    duration: float = 30.0
+    arm: ArmConfig = field(default_factory=ArmConfig)
+    mismatch: MismatchConfig = field(default_factory=MismatchConfig)
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+    human: HumanForceConfig = field(default_factory=HumanForceConfig)
+    admittance: AdmittanceConfig = field(default_factory=AdmittanceConfig)
+    disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
+    gains: Gains = field(default_factory=Gains)
+    control: ControlConfig = field(default_factory=ControlConfig)
+    metrics: MetricsConfig = field(default_factory=MetricsConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    simulator: SimulatorConfig = field(
+        default_factory=lambda: SimulatorConfig(
+            integration_scheme="runge_kutta3", max_step_size=0.01, accuracy=1e-6,
+            use_error_control=True,
+        )
+    )
+
+    @property
+    def task_dim(self) -> int:
+        return len(self.arm.task_axes)
+
+    def validate(self) -> None:
+        """Checks every field against the range its equation needs; raises ConfigError."""
+        require_positive("duration", self.duration)
+        a = self.arm
+        for axis in a.task_axes:
+            require_choice("arm.task_axes", axis, AXIS_INDEX)
+        if len(set(a.task_axes)) != len(a.task_axes) or not a.task_axes:
+            raise ConfigError("arm.task_axes", f"must be distinct world axes, got {a.task_axes}")
+        d = self.task_dim
+        require_length("arm.ee_point", a.ee_point, 3)
+        if a.task_origin:
+            require_length("arm.task_origin", a.task_origin, d)
+        if a.torque_limit:
+            require_positive("arm.torque_limit", a.torque_limit)
+        m = self.mismatch
+        for name in ("mass_error_percent", "length_error_percent"):
+            if not getattr(m, name) > -100.0:
+                raise ConfigError(f"mismatch.{name}", f"must be > -100, got {getattr(m, name)}")
+        require_nonnegative("mismatch.payload_kg", m.payload_kg)
+        require_length("mismatch.payload_point", m.payload_point, 3)
+        require_nonnegative("mismatch.joint_friction", m.joint_friction)
+        t = self.trajectory
+        for name in ("center", "e1", "e2"):
+            require_length(f"trajectory.{name}", getattr(t, name), d)
+        require_nonnegative("trajectory.radius", t.radius)
+        require_nonnegative("trajectory.rate", t.rate)
+        h = self.human
+        require_length("human.amplitudes", h.amplitudes, d)
+        require_positive("human.ramp", h.ramp)
+        require_nonnegative("human.t_on", h.t_on)
+        if not h.t_off >= h.t_on + 2 * h.ramp:
+            raise ConfigError("human.t_off", f"must be >= t_on + 2 ramp = {h.t_on + 2 * h.ramp}, got {h.t_off}")
+        for name in ("mass", "damping", "stiffness"):
+            value = getattr(self.admittance, name)
+            require_length(f"admittance.{name}", value, d)
+            require_positive(f"admittance.{name}", value)
+        require_length("disturbance.joints", self.disturbance.joints, 2)
+        require_choice("control.mode", self.control.mode, MODES)
+        require_choice("control.continuous_switching", self.control.continuous_switching, ("saturation", "sign"))
+        require_positive("control.rate_hz", self.control.rate_hz)
+        require_positive("metrics.settling_band", self.metrics.settling_band)
+        require_nonnegative("metrics.rmse_after", self.metrics.rmse_after)
+        require_positive("metrics.log_period", self.metrics.log_period)
+        require_positive("simulator.accuracy", self.simulator.accuracy)
+        require_positive("simulator.max_step_size", self.simulator.max_step_size)
+        require_choice("simulator.integration_scheme", self.simulator.integration_scheme, GetIntegrationSchemes())
+        require_finite("arm.q0", a.q0)
+        require_finite("arm.v0", a.v0)
+        require_finite("human.amplitudes", h.amplitudes)
+        require_finite("disturbance.scale", self.disturbance.scale)
+        self.safety.validate("safety")
+        self.gains.validate("gains")
+
+
+def load_scenario(path: str | Path | None = None, *, overrides: str | None = None) -> Scenario:
+    """Loads a scenario YAML (default: the paper's), then applies optional YAML overrides."""
+    path = Path(path) if path is not None else SCENARIOS_DIR / "paper.yaml"
+    if not path.is_file() and (SCENARIOS_DIR / path.name).is_file() and not path.parent.name:
+        path = SCENARIOS_DIR / path.name
+    if not path.is_file():
+        shipped = ", ".join(sorted(p.name for p in SCENARIOS_DIR.glob("*.yaml")))
+        raise FileNotFoundError(f"scenario file not found: {path} (shipped scenarios: {shipped})")
+    scenario = load_typed_yaml(Scenario, filename=str(path), source=str(path))
+    if overrides:
+        scenario = apply_overrides(scenario, overrides)
+    return scenario
+
+
+def apply_overrides(scenario: Scenario, text: str, source: str = "--set") -> Scenario:
+    """`scenario` with the fields given in the YAML `text` replaced; errors name the key."""
+    return load_typed_yaml(Scenario, data=text, defaults=scenario, source=f"{source} {text!r}")
+
+
+def dump_scenario(scenario: Scenario) -> str:
+    return yaml_dump_typed(scenario)
+
+
+def replace(scenario: Scenario, **changes) -> Scenario:
+    """A copy of `scenario` with top-level fields changed."""
+    return dataclasses.replace(scenario, **changes)

@@ -1,0 +1,390 @@
+"""The paper's Table 1 study: the six controllers on one scenario, scored beside the paper.
+
+`run_study` runs each controller of `TABLE1_CONTROLLERS` in its own process (`parallel.run_jobs`)
+and saves it as a complete folder `DIR/runs/<name>/` (log.npz, then summary.json, both written
+atomically). summary.json carries the SHA-256 of the scenario YAML (`scenario.dump_scenario`), so
+a rerun with the same scenario reuses every finished run and only simulates what is missing or
+stale; the tables and figures are then rebuilt from the saved runs. Nothing timing-dependent goes
+into table1.csv, so it is byte-identical on a rerun.
+
+The ranking the paper reads off Table 1 is checked pair by pair from the simulated numbers
+(`ranking`), never arranged.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+from ftismc_drake.systems.controllers import TABLE1_CONTROLLERS
+from ftismc_drake.runs.io import atomic_write_bytes, atomic_write_text, write_json, write_npz, write_summary
+from ftismc_drake.runs.parallel import run_jobs
+from ftismc_drake.runs.provenance import run_digest
+from ftismc_drake.station.scenario import Scenario, dump_scenario
+from ftismc_drake.util.validation import ConfigError
+
+# Table 1 of the paper: RMSE of the tracking error per task axis (x1, x2), metres. The paper
+# does not state the window; we read it as the whole run (it is compared with both windows).
+PAPER_TABLE1: dict[str, tuple[float, float]] = {
+    "pid": (0.1211, 0.0845),
+    "ctc": (0.0070, 0.0314),
+    "ismc_pid": (0.0446, 0.0644),
+    "ismc_ctc": (0.0064, 0.0220),
+    "ismc_bsp": (2.0901e-4, 0.0016),
+    "ftismc_bsp": (5.7841e-5, 4.4889e-4),
+}
+
+# The paper's reading of Table 1 (Section 4), as claims over pairs (better, worse): the better
+# controller has the smaller RMSE. A claim holds on an axis and metric when all its pairs do.
+RANKING_CLAIMS: tuple[tuple[str, tuple[tuple[str, str], ...]], ...] = (
+    ("pid is worst", tuple((c, "pid") for c in TABLE1_CONTROLLERS if c != "pid")),
+    ("ismc_pid < pid", (("ismc_pid", "pid"),)),
+    ("ismc_ctc < ctc", (("ismc_ctc", "ctc"),)),
+    ("ismc_bsp < ismc_ctc", (("ismc_bsp", "ismc_ctc"),)),
+    ("ftismc_bsp < ismc_bsp", (("ftismc_bsp", "ismc_bsp"),)),
+)
+
+# Scores (summary keys, one value per task axis) the ranking is decided on.
+RANKING_METRICS = ("rmse", "rmse_after_1s")
+
+TABLE_COLUMNS = (
+    "controller", "rmse_x1", "rmse_x2", "paper_rmse_x1", "paper_rmse_x2",
+    "rmse_after_1s_x1", "rmse_after_1s_x2", "settling_time", "max_abs_tau", "max_abs_psi",
+    "rho", "assumption1_holds", "status",
+)
+
+
+def scenario_digest(scenario_yaml: str) -> str:
+    """SHA-256 of the scenario's YAML dump and of the package code: the identity a saved run
+    is checked against (provenance.run_digest)."""
+    return run_digest(scenario_yaml)
+
+
+def run_dir(out_dir: str | Path, controller: str) -> Path:
+    return Path(out_dir) / "runs" / controller
+
+
+def load_cached_summary(folder: str | Path, digest: str) -> dict | None:
+    """The saved summary of a complete run of this scenario, or None if missing or stale."""
+    folder = Path(folder)
+    summary_path, log_path = folder / "summary.json", folder / "log.npz"
+    if not (summary_path.is_file() and log_path.is_file()):
+        return None
+    try:
+        summary = json.loads(summary_path.read_text())
+    except (OSError, ValueError):
+        return None
+    return summary if summary.get("scenario_sha256") == digest else None
+
+
+def run_controller(scenario_yaml: str, controller: str, folder: str) -> dict:
+    """Simulates one controller and saves its folder; the job each worker process runs.
+
+    Takes the scenario as YAML text (pydrake configs do not pickle), so a worker's result
+    depends on exactly the text that was hashed.
+    """
+    from pydrake.common.yaml import yaml_load_typed
+
+    from ftismc_drake.runs.simulate import simulate
+
+    scenario = yaml_load_typed(schema=Scenario, data=scenario_yaml)
+    digest = scenario_digest(scenario_yaml)
+    summary_path = Path(folder) / "summary.json"
+    # Remove the old summary first: a log.npz of this run next to a summary of an earlier
+    # scenario would otherwise pass as complete if the run is interrupted in between. A summary
+    # of this same scenario (a --force rerun) is put back once the new log is in place, so that
+    # write_summary can keep the file byte-identical when the results are (docs/robustness.md).
+    previous = summary_path.read_bytes() if load_cached_summary(folder, digest) is not None else None
+    summary_path.unlink(missing_ok=True)
+    result = simulate(scenario, controller)
+    write_npz(Path(folder) / "log.npz", result.logs)
+    if previous:
+        atomic_write_bytes(summary_path, previous)
+    summary = dict(result.summary, scenario_sha256=digest)
+    write_summary(summary_path, summary)
+    return summary
+
+
+def load_logs(folder: str | Path) -> dict[str, np.ndarray]:
+    with np.load(Path(folder) / "log.npz") as data:
+        return {key: data[key] for key in data.files}
+
+
+# ---- Table 1 ------------------------------------------------------------------------------
+
+
+def table_rows(summaries: dict[str, dict]) -> list[dict]:
+    """One row per controller, in Table 1's order, with our scores beside the paper's."""
+    rows = []
+    for name in TABLE1_CONTROLLERS:
+        if name not in summaries:
+            continue
+        s = summaries[name]
+        paper = PAPER_TABLE1.get(name, (None, None))
+        rows.append({
+            "controller": name,
+            "rmse_x1": s["rmse"][0], "rmse_x2": s["rmse"][1],
+            "paper_rmse_x1": paper[0], "paper_rmse_x2": paper[1],
+            "rmse_after_1s_x1": s["rmse_after_1s"][0], "rmse_after_1s_x2": s["rmse_after_1s"][1],
+            "settling_time": s["settling_time"],
+            "max_abs_tau": max(s["max_abs_tau"], default=None),
+            "max_abs_psi": max(s["max_abs_psi"], default=None),
+            "rho": s["rho"],
+            "assumption1_holds": bool(s["assumption1_holds"]),
+            # "failed" when the run monitor stopped the run; its scores cover the run until then.
+            "status": s.get("status", "ok"),
+        })
+    return rows
+
+
+def _csv_cell(value) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return format(value, ".6e")
+    return str(value)
+
+
+def csv_text(columns: Sequence[str], rows: Sequence[dict]) -> str:
+    """Deterministic CSV: fixed column order, floats to 7 significant digits, None empty."""
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(columns)
+    for row in rows:
+        writer.writerow([_csv_cell(row.get(c)) for c in columns])
+    return buffer.getvalue()
+
+
+def table_csv(rows: Sequence[dict]) -> str:
+    return csv_text(TABLE_COLUMNS, rows)
+
+
+# ---- ranking ------------------------------------------------------------------------------
+
+
+def ranking(summaries: dict[str, dict], metrics: Sequence[str] = RANKING_METRICS) -> list[dict]:
+    """Every pair of every ranking claim, per metric and task axis, decided from `summaries`.
+
+    A row: claim, metric, axis (1-based), better, worse, their values, holds (ours) and
+    paper_holds (the same pair in the paper's Table 1, whole-run RMSE only). Pairs with a
+    controller that was not run, or without a finite value, are left out.
+    """
+    rows = []
+    if not summaries:
+        return rows
+    axes = range(len(next(iter(summaries.values()))[metrics[0]]))
+    for claim, pairs in RANKING_CLAIMS:
+        for metric in metrics:
+            for axis in axes:
+                for better, worse in pairs:
+                    if better not in summaries or worse not in summaries:
+                        continue
+                    b, w = summaries[better][metric][axis], summaries[worse][metric][axis]
+                    if b is None or w is None or not np.isfinite([b, w]).all():
+                        continue  # an empty window or a failed run decides nothing
+                    paper = None
+                    if metric == "rmse":
+                        paper = PAPER_TABLE1[better][axis] < PAPER_TABLE1[worse][axis]
+                    rows.append({
+                        "claim": claim, "metric": metric, "axis": axis + 1,
+                        "better": better, "worse": worse,
+                        "better_value": float(b), "worse_value": float(w),
+                        "holds": bool(b < w), "paper_holds": paper,
+                    })
+    return rows
+
+
+def claim_verdicts(pairs: Sequence[dict]) -> list[dict]:
+    """Collapses pair rows into one verdict per claim, metric and axis (all pairs must hold)."""
+    verdicts: dict[tuple, dict] = {}
+    for row in pairs:
+        key = (row["claim"], row["metric"], row["axis"])
+        v = verdicts.setdefault(key, {"claim": row["claim"], "metric": row["metric"],
+                                      "axis": row["axis"], "holds": True, "failing": []})
+        if not row["holds"]:
+            v["holds"] = False
+            v["failing"].append(f"{row['better']} {row['better_value']:.3e} >= "
+                                f"{row['worse']} {row['worse_value']:.3e}")
+    return list(verdicts.values())
+
+
+RANKING_COLUMNS = ("claim", "metric", "axis", "better", "worse", "better_value", "worse_value",
+                   "holds", "paper_holds")
+
+
+def ranking_csv(pairs: Sequence[dict]) -> str:
+    return csv_text(RANKING_COLUMNS, pairs)
+
+
+# ---- markdown -----------------------------------------------------------------------------
+
+
+def _fmt(value, spec: str = ".3e") -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "**NO**"
+    return format(value, spec)
+
+
+def table_markdown(scenario: Scenario, rows: Sequence[dict], pairs: Sequence[dict]) -> str:
+    """table1.md: Table 1 beside the paper's, Assumption 1, and the ranking verdicts."""
+    band = scenario.metrics.settling_band
+    lines = [
+        f"# Table 1 reproduced: scenario `{scenario.name}`, {scenario.duration:g} s, "
+        f"{scenario.control.mode} control"
+        + (f" at {scenario.control.rate_hz:g} Hz" if scenario.control.mode == "discrete" else ""),
+        "",
+        "RMSE of the tracking error e = x - x_r per task axis, metres: ours over the whole run "
+        "and from t = 1 s, beside the paper's Table 1. Settling: first time after which "
+        f"max_i |e_i| stays within {band:g} m until the human push starts (- = never). "
+        "max |tau|: peak joint torque, N m. max |Psi|: peak lumped uncertainty over both axes "
+        "(m/s^2) against rho of Assumption 1.",
+        "",
+        "| controller | RMSE x1 | paper x1 | RMSE x2 | paper x2 | after 1 s x1 | after 1 s x2 "
+        "| settling [s] | max abs tau [N m] | max abs Psi [m/s^2] | rho | Assumption 1 |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['controller']} | {_fmt(r['rmse_x1'])} | {_fmt(r['paper_rmse_x1'])} "
+            f"| {_fmt(r['rmse_x2'])} | {_fmt(r['paper_rmse_x2'])} "
+            f"| {_fmt(r['rmse_after_1s_x1'])} | {_fmt(r['rmse_after_1s_x2'])} "
+            f"| {_fmt(r['settling_time'], '.3f')} | {_fmt(r['max_abs_tau'], '.1f')} "
+            f"| {_fmt(r['max_abs_psi'], '.1f')} | {_fmt(r['rho'], 'g')} "
+            f"| {_fmt(r['assumption1_holds'])} |"
+        )
+    failed = [r["controller"] for r in rows if not r["assumption1_holds"]]
+    lines += ["", "Assumption 1 (max |Psi_i| <= rho) " + (
+        f"FAILS for: {', '.join(failed)}." if failed else "holds in every run.")]
+    stopped = [r["controller"] for r in rows if r["status"] != "ok"]
+    if stopped:
+        lines += ["", f"Runs stopped by the run monitor (scored up to the stop): {', '.join(stopped)}; "
+                  "see runs/<name>/summary.json for the diagnostic."]
+    lines += ["", "## Ranking claims of the paper, checked against these runs", "",
+              "Each claim is decided from the simulated RMSE (whole run and from 1 s) on each "
+              "axis; a claim holds when every pair in it does. `paper` says whether the paper's "
+              "own Table 1 satisfies it.", "",
+              "| claim | metric | axis | holds | paper | failing pairs |", "|---|---|---|---|---|---|"]
+    paper_by_key = {}
+    for row in pairs:
+        key = (row["claim"], row["metric"], row["axis"])
+        if row["paper_holds"] is not None:
+            paper_by_key[key] = paper_by_key.get(key, True) and row["paper_holds"]
+    verdicts = claim_verdicts(pairs)
+    for v in verdicts:
+        paper = paper_by_key.get((v["claim"], v["metric"], v["axis"]))
+        lines.append(
+            f"| {v['claim']} | {v['metric']} | x{v['axis']} | {_fmt(v['holds'])} "
+            f"| {'-' if paper is None else ('yes' if paper else 'no')} "
+            f"| {'; '.join(v['failing']) or '-'} |"
+        )
+    held = sum(v["holds"] for v in verdicts)
+    lines += ["", f"{held} of {len(verdicts)} claim checks hold.", ""]
+    return "\n".join(lines)
+
+
+# ---- the study ----------------------------------------------------------------------------
+
+
+@dataclass
+class StudyResult:
+    """What `run_study` produced.
+
+    summaries: controller -> summary.json contents.  rows: Table 1 rows.  pairs: ranking rows.
+    ran, reused: controllers simulated now and reused from saved runs.  wall_s: total seconds.
+    files: every file written.
+    """
+
+    summaries: dict[str, dict]
+    rows: list[dict]
+    pairs: list[dict]
+    ran: list[str] = field(default_factory=list)
+    reused: list[str] = field(default_factory=list)
+    wall_s: float = 0.0
+    files: list[Path] = field(default_factory=list)
+
+
+# Rough relative cost of a run, so the slowest jobs start first and the pool finishes sooner.
+def _cost(name: str) -> int:
+    return 0 if "_" in name else 1
+
+
+def run_study(
+    scenario: Scenario,
+    out_dir: str | Path,
+    *,
+    controllers: Sequence[str] = TABLE1_CONTROLLERS,
+    workers: int | None = None,
+    force: bool = False,
+    figures: bool = True,
+    progress: Callable[[str], None] | None = print,
+) -> StudyResult:
+    """Runs (or reuses) each controller's run, then writes the tables and figures into out_dir."""
+    if scenario.task_dim != 2:
+        # Table 1 and Figs 4-10 are the paper's two task axes; a third would be dropped silently.
+        raise ConfigError(
+            "arm.task_axes",
+            f"reproduce compares against the paper's two-axis Table 1, but this scenario has "
+            f"{scenario.task_dim} task axes; use `ftismc run` or `ftismc sweep` for it",
+        )
+    start = time.perf_counter()
+    say = progress or (lambda _msg: None)
+    out = Path(out_dir)
+    text = dump_scenario(scenario)
+    digest = scenario_digest(text)
+    files = [atomic_write_text(out / "scenario.yaml", text)]
+
+    summaries: dict[str, dict] = {}
+    pending = []
+    for name in controllers:
+        cached = None if force else load_cached_summary(run_dir(out, name), digest)
+        if cached is not None:
+            summaries[name] = cached
+        else:
+            pending.append(name)
+    reused = [c for c in controllers if c in summaries]
+    for name in reused:
+        say(f"[reused] {name}: saved run matches scenario {digest[:12]}")
+    pending.sort(key=_cost)
+    if pending:
+        say(f"running {len(pending)} controller(s) on {scenario.duration:g} s of "
+            f"'{scenario.name}': {', '.join(pending)}")
+    done = [0]
+
+    def on_done(i: int, summary: dict) -> None:
+        done[0] += 1
+        rmse = ", ".join(f"{v:.3e}" for v in summary["rmse"])
+        say(f"[{done[0]}/{len(pending)}] {pending[i]}: rmse [{rmse}] m, "
+            f"run {summary.get('wall_s', float('nan')):.1f} s, elapsed {time.perf_counter() - start:.1f} s")
+
+    jobs = [(text, name, str(run_dir(out, name))) for name in pending]
+    for name, summary in zip(pending, run_jobs(run_controller, jobs, workers=workers, on_done=on_done)):
+        summaries[name] = summary
+
+    rows = table_rows(summaries)
+    pairs = ranking(summaries)
+    files.append(atomic_write_text(out / "table1.csv", table_csv(rows)))
+    files.append(atomic_write_text(out / "ranking.csv", ranking_csv(pairs)))
+    files.append(atomic_write_text(out / "table1.md", table_markdown(scenario, rows, pairs)))
+    if figures:
+        from ftismc_drake.studies.paper_figures import save_paper_figures
+
+        logs = {name: load_logs(run_dir(out, name)) for name in controllers}
+        files += save_paper_figures(logs, out / "figures")
+    wall = time.perf_counter() - start
+    # Timings live apart from the tables so that table1.csv is reproducible byte for byte.
+    files.append(write_json(out / "timing.json", {
+        "wall_s": round(wall, 3), "ran": list(pending), "reused": reused,
+        "run_wall_s": {name: summaries[name].get("wall_s") for name in controllers},
+    }))
+    return StudyResult(summaries, rows, pairs, list(pending), reused, wall, files)

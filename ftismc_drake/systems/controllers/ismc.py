@@ -1,0 +1,201 @@
+"""The integral sliding-mode layer (Section 3.2-3.3): u = u0 + u_s over any nominal law.
+
+The layer takes the nominal task force u0 on an input port, so any `NominalController` (or any
+system with a `task_force` output of the right size) can sit under it unchanged.
+
+    sigma = s(t) - s(0) - z,   z_dot = s_dot evaluated with Xi u0 + Gamma - xddot_r   (eq 14, 25)
+    sigma_dot = T1 (Xi u_s + Psi)                                                    (eq 16, 27)
+    u_s = Xi^-1 (-(rho + eps) sw(sigma) - reach(sigma))                              (eq 17)
+
+s(0) is a discrete state of the context, captured by an initialization event.
+"""
+
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import Context, DiscreteValues, ValueProducer
+
+from ftismc_drake.systems.switching import SWITCHING_KINDS, sig, sign, switch
+from ftismc_drake.util.validation import (
+    require_choice,
+    require_greater,
+    require_nonnegative,
+    require_open_interval,
+    require_positive,
+)
+from ftismc_drake.systems.controllers.base import Execution, TaskSpaceLaw
+from ftismc_drake.systems.controllers.surfaces import SurfaceGains, make_surface
+
+
+@dataclass
+class SwitchingConfig:
+    """The discontinuous part of the reaching law.
+
+    kind: "sign" (eq 17 as printed), "saturation" (boundary layer of width phi) or
+        "super_twisting" (second-order sliding mode, the paper's Remark 2).
+    rho: bound on |Psi_i| of Assumption 1, m/s^2 (checked along every run).
+    epsilon: margin added to rho, m/s^2.
+    phi: boundary-layer half-width, in units of sigma (used by "saturation").
+    st_k1, st_k2: super-twisting gains: u_s contains -st_k1 [sigma]^(1/2) + w with
+        w_dot = -st_k2 sign(sigma); units m/s^2 per sigma^(1/2) and m/s^3.
+    """
+
+    kind: str = "sign"
+    rho: float = 40.0
+    epsilon: float = 1.0
+    phi: float = 0.01
+    st_k1: float = 15.0
+    st_k2: float = 60.0
+
+    def validate(self, prefix: str) -> None:
+        require_choice(f"{prefix}.kind", self.kind, SWITCHING_KINDS)
+        require_positive(f"{prefix}.rho", self.rho)
+        require_nonnegative(f"{prefix}.epsilon", self.epsilon)
+        require_positive(f"{prefix}.phi", self.phi)
+        require_positive(f"{prefix}.st_k1", self.st_k1)
+        require_positive(f"{prefix}.st_k2", self.st_k2)
+
+
+@dataclass
+class ReachingGains:
+    """The continuous part of the reaching law (Section 4: k3 = 20, k4 = 50, p = 5/7, q = 5/3).
+
+    k3, k4, p, q: fixed-time reaching terms k3 [sigma]^p + k4 [sigma]^q of eq 17.
+    linear_k: the linear reaching term k sigma of the traditional ISMC layer, 1/s.
+    """
+
+    k3: float = 20.0
+    k4: float = 50.0
+    p: float = 5.0 / 7.0
+    q: float = 5.0 / 3.0
+    linear_k: float = 20.0
+
+    def validate(self, prefix: str) -> None:
+        require_positive(f"{prefix}.k3", self.k3)
+        require_positive(f"{prefix}.k4", self.k4)
+        require_positive(f"{prefix}.linear_k", self.linear_k)
+        require_open_interval(f"{prefix}.p", self.p, 0.0, 1.0)
+        require_greater(f"{prefix}.q", self.q, 1.0)
+
+    def reaching_bound(self, task_dim: int) -> float:
+        """T_r of eq 22 / eq 28_5, seconds, for N = task_dim."""
+        p, q, N = self.p, self.q, task_dim
+        return 1.0 / (2 ** ((p + 1) / 2) * self.k3 * (1 - (p + 1) / 2)) + 1.0 / (
+            2 ** ((q + 1) / 2) * self.k4 * N ** ((1 - q) / 2) * ((q + 1) / 2 - 1)
+        )
+
+
+class LayerTerms(NamedTuple):
+    """What the layer computes at one instant; every output port reads one cached copy."""
+
+    s: np.ndarray
+    sigma: np.ndarray
+    u: np.ndarray
+    z_dot: np.ndarray
+
+
+class IntegralSlidingModeLayer(TaskSpaceLaw):
+    """ISMC over a nominal law.
+
+    Inputs:  `task_state`, `reference`, `nominal_task_force` (u0, d), `integral` (z).
+    Outputs: `task_force` (u = u0 + u_s), `sliding_variable` (sigma), `surface` (s),
+             `integrand` (z_dot).
+    State:   z (d) [and w (d) for super-twisting], integrated by the Drake integrator that
+             `build_controller` attaches to `integral`/`integrand`; s(0) (d) as a discrete state
+             of this system, set at initialization.
+    """
+
+    def __init__(
+        self,
+        surface: str,
+        surface_gains: SurfaceGains,
+        reaching: ReachingGains,
+        switching: SwitchingConfig,
+        task_dim: int,
+        num_velocities: int,
+        execution: Execution,
+    ):
+        super().__init__(task_dim, num_velocities, execution)
+        self.surface_kind = surface
+        self._surface = make_surface(surface, surface_gains)
+        self.reaching, self.switching = reaching, switching
+        self._sta = switching.kind == "super_twisting"
+        self._gain_sw = switching.rho + switching.epsilon
+        d = task_dim
+        self._u0_port = self.DeclareVectorInputPort("nominal_task_force", d)
+        self._s0_group = self.DeclareDiscreteState(d)
+        self.DeclareInitializationDiscreteUpdateEvent(self._capture_s0)
+        self._declare_integral(2 * d if self._sta else d)
+        deps = (self._input_tickets() | self._integral_tickets()
+                | {self._u0_port.ticket(), self.discrete_state_ticket(self._s0_group)})
+        # One computation per context serves all four outputs (and, in discrete mode, the
+        # holds and the integrator that all sample them at t_k).
+        self._terms = self.DeclareCacheEntry(
+            "layer_terms",
+            ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc_terms),
+            prerequisites_of_calc=deps,
+        )
+        terms_ticket = {self._terms.ticket()}
+        self._declare_task_force(lambda c: self._eval_terms(c).u, terms_ticket)
+        self.DeclareVectorOutputPort(
+            "sliding_variable", d, lambda c, out: out.SetFromVector(self._eval_terms(c).sigma),
+            prerequisites_of_calc=terms_ticket,
+        )
+        self.DeclareVectorOutputPort(
+            "surface", d,
+            lambda c, out: out.SetFromVector(self._surface_value(self._axis_tracking(c))),
+            prerequisites_of_calc=self._input_tickets(),
+        )
+        self._declare_integrand(lambda c: self._eval_terms(c).z_dot, terms_ticket)
+
+    def _eval_terms(self, context: Context) -> LayerTerms:
+        return self._terms.Eval(context)
+
+    def _surface_value(self, tr) -> np.ndarray:
+        value = self._surface.value
+        return np.array([value(e, edot) for e, edot in zip(tr.e, tr.edot)])
+
+    def _capture_s0(self, context: Context, discrete_state: DiscreteValues) -> None:
+        discrete_state.get_mutable_vector(self._s0_group).SetFromVector(
+            self._surface_value(self._axis_tracking(context))
+        )
+
+    def s0(self, context: Context) -> np.ndarray:
+        """s(0) of this context, as captured at initialization."""
+        return context.get_discrete_state(self._s0_group).value()
+
+    def sigma(self, context: Context) -> np.ndarray:
+        """sigma = s - s(0) - z (eq 14 / eq 25); zero at t = 0 by construction."""
+        return self._eval_terms(context).sigma
+
+    def _calc_terms(self, context: Context, value: AbstractValue) -> None:
+        tr = self._axis_tracking(context)
+        ts, d, surface = tr.ts, self._d, self._surface
+        u0 = self._u0_port.Eval(context)
+        z = self._z_port.Eval(context).tolist()
+        s = [surface.value(e, edot) for e, edot in zip(tr.e, tr.edot)]
+        sigma = [si - s0i - zi for si, s0i, zi in zip(s, self.s0(context).tolist(), z)]
+        # eq 17: u = u0 + Xi^-1 (-(rho + eps) sw(sigma) - reach(sigma)).
+        u = u0 + ts.Xi_inv @ [self._switching_accel(sg, w) for sg, w in zip(sigma, z[d:] or [0.0] * d)]
+        # e_ddot of the model under u0 alone: Xi u0 + Gamma - xddot_r.
+        eddot_nominal = [a + g - r for a, g, r in zip((ts.Xi @ u0).tolist(), tr.Gamma, tr.xddot_r)]
+        z_dot = list(map(surface.nominal_rate, tr.e, tr.edot, eddot_nominal))  # eq 14 / eq 25
+        if self._sta:
+            k2 = self.switching.st_k2
+            z_dot += [-k2 * sign(si) for si in sigma]
+        value.set_value(LayerTerms(np.array(s), np.array(sigma), u, np.array(z_dot)))
+
+    def _switching_accel(self, sigma: float, w: float) -> float:
+        """The task acceleration -(rho+eps) sw(sigma) - reach(sigma) of eq 17 (before Xi^-1),
+        on one axis; w is that axis's super-twisting state (unused otherwise)."""
+        sw, r = self.switching, self.reaching
+        if self.surface_kind == "linear":
+            reach = r.linear_k * sigma
+        else:
+            reach = r.k3 * sig(sigma, r.p) + r.k4 * sig(sigma, r.q)
+        if self._sta:
+            return -sw.st_k1 * sig(sigma, 0.5) + w - reach
+        return -self._gain_sw * switch(sigma, sw.kind, sw.phi) - reach
