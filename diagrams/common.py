@@ -2,12 +2,17 @@
 
 Two drawings per family: the closed loop one level deep (`<family>.svg`), and the controller
 diagram fully expanded (`<family>_controller.svg`: the task-space model, the nominal law and,
-for the ISMC names, the sliding-mode layer wrapping it). GraphViz's `dot` must be on PATH
-(Debian: apt-get install graphviz).
+for the ISMC names, the sliding-mode layer wrapping it). Each SVG is drawn from the GraphViz text
+committed beside it (`<family>.dot`, `<family>_controller.dot`); tests/test_diagrams.py compares
+that text with what the code builds now, so a stale drawing fails the suite without GraphViz.
+Drawing needs GraphViz's `dot` on PATH (Debian/Ubuntu: apt-get install graphviz; macOS: brew
+install graphviz).
 """
 
 from __future__ import annotations
 
+import hashlib
+import importlib.metadata
 import re
 import shutil
 import subprocess
@@ -18,9 +23,12 @@ from ftismc_drake.station.diagram import BuiltDiagram
 from ftismc_drake.runs.io import atomic_write_text
 
 
+REDRAW = "redraw every diagram with: python diagrams/render_all.py (needs GraphViz: apt-get install graphviz)"
+
+
 def dot_to_svg(dot: str) -> str:
     if shutil.which("dot") is None:
-        sys.exit("GraphViz's dot is not on PATH (Debian: apt-get install graphviz)")
+        sys.exit("GraphViz's dot is not on PATH (Debian/Ubuntu: apt-get install graphviz; macOS: brew install graphviz)")
     return subprocess.run(["dot", "-Tsvg"], input=dot, capture_output=True, text=True, check=True).stdout
 
 
@@ -51,14 +59,54 @@ def _natural(text: str) -> list:
     return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", text)]
 
 
-def write_svgs(built: BuiltDiagram, script: str) -> list[Path]:
-    """Writes the two SVGs beside `script` (the family script's __file__); returns their paths."""
+def drawings(built: BuiltDiagram, script: str) -> dict[Path, str]:
+    """The family's two drawings as canonical GraphViz text, keyed by their .dot path beside
+    `script` (the family script's __file__)."""
     stem = Path(script).resolve().with_suffix("")
-    drawings = {
-        stem.with_suffix(".svg"): built.diagram.GetGraphvizString(max_depth=1),
-        stem.with_name(f"{stem.name}_controller.svg"): built.controller.GetGraphvizString(),
+    return {
+        stem.with_suffix(".dot"): canonical_dot(built.diagram.GetGraphvizString(max_depth=1)),
+        stem.with_name(f"{stem.name}_controller.dot"): canonical_dot(built.controller.GetGraphvizString()),
     }
-    for path, dot in drawings.items():
-        atomic_write_text(path, dot_to_svg(canonical_dot(dot)))
-        print(path)
-    return list(drawings)
+
+
+def drake_version() -> str:
+    return importlib.metadata.version("drake")
+
+
+def dot_file_text(dot: str) -> str:
+    """What a committed .dot holds: a header naming the Drake that drew it, then the drawing."""
+    return f"// drake {drake_version()}; {REDRAW}\n{dot}"
+
+
+def svg_text(dot_text: str) -> str:
+    """The SVG of a committed .dot's text, stamped with that text's hash so that a test can tell,
+    without GraphViz, whether the SVG was drawn from the .dot beside it."""
+    svg = dot_to_svg(dot_text)
+    head, _, rest = svg.partition("<svg")
+    return f"{head}<!-- drawn from dot text sha256 {dot_sha256(dot_text)} -->\n<svg{rest}"
+
+
+def dot_sha256(dot_text: str) -> str:
+    return hashlib.sha256(dot_text.encode()).hexdigest()
+
+
+_SVG_STAMP = re.compile(r"<!-- drawn from dot text sha256 ([0-9a-f]{64}) -->")
+
+
+def svg_stamp(svg: str) -> str | None:
+    """The hash of the .dot text an SVG was drawn from (None for an unstamped SVG)."""
+    match = _SVG_STAMP.search(svg)
+    return match.group(1) if match else None
+
+
+def write_svgs(built: BuiltDiagram, script: str) -> list[Path]:
+    """Writes each drawing's .dot and .svg beside `script`; returns the .svg paths."""
+    written = []
+    for dot_path, dot in drawings(built, script).items():
+        text = dot_file_text(dot)
+        svg = svg_text(text)  # first: without GraphViz nothing is written
+        atomic_write_text(dot_path, text)
+        atomic_write_text(dot_path.with_suffix(".svg"), svg)
+        written.append(dot_path.with_suffix(".svg"))
+        print(dot_path.with_suffix(".svg"))
+    return written

@@ -18,7 +18,9 @@ from ftismc_drake.util.validation import ConfigError
 COMMANDS = {
     "run": "run one controller on a scenario; writes log.npz, summary.json and its figures",
     "reproduce": "rerun the paper's Table 1 study and its figures",
-    "bench": "benchmark every controller against Drake's C++ InverseDynamicsController",
+    "bench": "benchmark every controller against Drake's C++ InverseDynamicsController; the default "
+             "takes about 15 minutes (docs/performance.md), --duration, --repeats, --controllers and "
+             "--modes make it shorter",
     "sweep": "run a grid or random sweep over scenario fields",
     "plot": "redraw the standard figures from a saved log.npz",
 }

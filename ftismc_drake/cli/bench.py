@@ -8,7 +8,7 @@ import argparse
 from ftismc_drake.studies.bench import BENCH_CONTROLLERS, run_bench, table
 from ftismc_drake.systems.controllers.base import MODES
 from ftismc_drake.runs.io import write_json
-from ftismc_drake.cli.common import check_controller, scenario_from_args
+from ftismc_drake.cli.common import check_controller, duration_help, scenario_from_args
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -19,7 +19,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--controllers", default=",".join(BENCH_CONTROLLERS),
                         help="comma-separated controllers (default: Table 1's, bsp, ftismc_singular_bsp)")
     parser.add_argument("--modes", default=",".join(MODES), help="comma-separated: continuous,discrete")
-    parser.add_argument("--duration", type=float, default=None, help="simulated time per run, s (default: the scenario's)")
+    parser.add_argument("--duration", type=float, default=None,
+                        help=duration_help("simulated time per run"))
     parser.add_argument("--repeats", type=int, default=3, help="runs of each; the minimum is reported (default 3)")
     parser.add_argument("--out", default=None, help="write the results as JSON to this file")
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ftismc_drake.systems.controllers import CONTROLLER_NAMES
+from ftismc_drake.systems.controllers import CONTROLLER_NAMES, LAYERS, NOMINALS
 from ftismc_drake.station.scenario import Scenario, apply_overrides, load_scenario
 
 
@@ -15,6 +15,16 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
                         help="YAML overriding scenario fields, e.g. --set 'control: {mode: continuous}'")
     parser.add_argument("--mode", choices=("continuous", "discrete"), default=None,
                         help="controller execution mode (overrides the scenario)")
+
+
+def controllers_help() -> str:
+    return (f"controller name: a nominal law ({', '.join(NOMINALS)}) or <layer>_<nominal> with layer "
+            f"{', '.join(LAYERS)}; one of: {', '.join(CONTROLLER_NAMES)}")
+
+
+def duration_help(what: str) -> str:
+    """The --duration help: its default is the scenario's, shown for the default scenario."""
+    return f"{what}, s (default: the scenario's duration, {load_scenario().duration:g} s for paper.yaml)"
 
 
 def scenario_from_args(args: argparse.Namespace) -> Scenario:

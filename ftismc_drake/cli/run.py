@@ -9,13 +9,14 @@ from pathlib import Path
 from ftismc_drake.runs.simulate import simulate
 from ftismc_drake.runs.io import write_json, write_npz, write_summary
 from ftismc_drake.studies.plotting import save_run_figures
-from ftismc_drake.cli.common import add_scenario_arguments, check_controller, scenario_from_args
+from ftismc_drake.cli.common import (add_scenario_arguments, check_controller, controllers_help,
+                                     duration_help, scenario_from_args)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_scenario_arguments(parser)
-    parser.add_argument("--controller", required=True, help="controller name, e.g. ftismc_bsp")
-    parser.add_argument("--duration", type=float, default=None, help="simulated time, s")
+    parser.add_argument("--controller", required=True, help=controllers_help())
+    parser.add_argument("--duration", type=float, default=None, help=duration_help("simulated time"))
     parser.add_argument("--out", default=None, help="output folder (default: results/<controller>)")
     parser.add_argument("--animate", default=None, metavar="FILE.html",
                         help="also record the run with Meshcat into a standalone HTML page")

@@ -1,4 +1,4 @@
-"""Builds the paper's diagram (DESIGN.md) for a scenario and a controller, and simulates it."""
+"""Builds the paper's closed loop (README's block diagram) for a scenario and a controller."""
 
 from __future__ import annotations
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from pydrake.common.value import AbstractValue
+from pydrake.common.value import AbstractValue, Value
 from pydrake.systems.framework import Context, DiscreteValues, ValueProducer
 
 from ftismc_drake.systems.switching import SWITCHING_KINDS, sig, sign, switch
@@ -135,7 +135,8 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
         # holds and the integrator that all sample them at t_k).
         self._terms = self.DeclareCacheEntry(
             "layer_terms",
-            ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc_terms),
+            # A placeholder object: Drake 1.58's bindings refuse None in a Value.
+            ValueProducer(allocate=lambda: Value[object](), calc=self._calc_terms),
             prerequisites_of_calc=deps,
         )
         terms_ticket = {self._terms.ticket()}
