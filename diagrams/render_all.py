@@ -28,9 +28,9 @@ HERE = Path(__file__).resolve().parent
 if str(HERE) not in sys.path:
     sys.path.insert(0, str(HERE))  # the family scripts import `common` from this folder
 
-from common import REDRAW, dot_file_text, dot_sha256, drake_version, drawings, svg_stamp  # noqa: E402
+from common import REDRAW, dot_file_text, dot_sha256, drake_version, drawings, svg_stamp
 
-from ftismc_drake.station.scenario import SCENARIOS_DIR  # noqa: E402
+from ftismc_drake.station.scenario import SCENARIOS_DIR
 
 FAMILIES = ("paper_two_link.py", "three_link.py", "seven_link.py")
 

@@ -1,10 +1,6 @@
 #!/usr/bin/env bash
-# Sets up a virtual environment in .venv (if missing) and runs the test suite.
+# Sets up a virtual environment (scripts/venv.sh: which Python, which folder) and runs the suite.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-if [ ! -x .venv/bin/python ]; then
-  python3.11 -m venv .venv 2>/dev/null || python3 -m venv .venv
-fi
-.venv/bin/python -m pip install -q --upgrade pip
-.venv/bin/python -m pip install -q -e '.[test]'
-exec .venv/bin/python -m pytest -q "$@"
+source scripts/venv.sh "[test]"
+exec "$VENV/bin/python" -m pytest -q "$@"
