@@ -17,6 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ftismc_drake.runs.io import save_figure  # noqa: E402
+from ftismc_drake.studies.plotting import STARTUP_S, block_reduce, bulk_limits, startup_panel  # noqa: E402
 
 # Paper's labels for the legend, in Table 1's order.
 LABELS = {
@@ -102,19 +103,6 @@ def trajectories_figure(logs: dict[str, dict[str, np.ndarray]]):
     return fig
 
 
-def block_reduce(t: np.ndarray, y: np.ndarray, width: float, how: str) -> tuple[np.ndarray, np.ndarray]:
-    """Reduces y over consecutive blocks of `width` seconds ("max" of |y|, or "mean" of y),
-    returning the block mid-times and values: the envelope or the average of a chattering signal."""
-    dt = float(t[1] - t[0]) if t.size > 1 else width
-    n = max(1, int(round(width / dt)))
-    m = (y.size // n) * n
-    if m == 0:
-        return t, np.abs(y) if how == "max" else y
-    blocks = y[:m].reshape(-1, n)
-    values = np.max(np.abs(blocks), axis=1) if how == "max" else np.mean(blocks, axis=1)
-    return t[:m].reshape(-1, n).mean(axis=1), values
-
-
 def error_figure(logs: dict[str, dict[str, np.ndarray]], axis: int, envelope: float = 0.05,
                  zoom: float = 0.5):
     """Figs 7-8: |x_i - x_ri| of each controller on a log scale: the whole run as the envelope
@@ -123,7 +111,7 @@ def error_figure(logs: dict[str, dict[str, np.ndarray]], axis: int, envelope: fl
     fig, (full, start) = plt.subplots(1, 2, figsize=(13, 4.5), gridspec_kw={"width_ratios": [2, 1]})
     for k, (name, run) in enumerate(logs.items()):
         err = np.abs(run["x"][axis] - run["x_r"][axis])
-        tb, eb = block_reduce(run["t"], err, envelope, "max")
+        tb, eb = block_reduce(run["t"], err, envelope, "max_abs")
         full.semilogy(tb, np.maximum(eb, 1e-9), f"C{k}", lw=1.0, label=_label(name))
         mask = run["t"] <= zoom
         start.semilogy(run["t"][mask], np.maximum(err[mask], 1e-9), f"C{k}", lw=0.9, label=_label(name))
@@ -142,33 +130,38 @@ def error_figure(logs: dict[str, dict[str, np.ndarray]], axis: int, envelope: fl
 
 def input_figure(logs: dict[str, dict[str, np.ndarray]], joint: int, average: float = 0.05):
     """Figs 9-10: joint torque tau_i, one panel per controller (their scales differ by orders
-    of magnitude): every sample in a light line, the mean over `average`-second blocks on top.
-    The y range is the 0.5-99.5 percentile band, so the first-instant peak (given in the
-    title) does not flatten the rest."""
+    of magnitude): every sample in a light line, the mean over `average`-second blocks on top,
+    the y range without the first STARTUP_S seconds; beside each, every sample of those first
+    seconds at full scale, where the BSP controllers' start-up peak is."""
     names = list(logs)
     cols = 3
     rows = -(-len(names) // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(14, 3.2 * rows), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(rows, 2 * cols, figsize=(16, 3.3 * rows), squeeze=False,
+                             gridspec_kw={"width_ratios": [3, 1] * cols})
     for k, name in enumerate(names):
-        ax = axes.flat[k]
+        ax, start_ax = axes[k // cols, 2 * (k % cols)], axes[k // cols, 2 * (k % cols) + 1]
         run = logs[name]
-        tau = run["tau"][joint]
-        ax.plot(run["t"], tau, color=f"C{k}", lw=0.3, alpha=0.35, label="every sample")
-        tb, mb = block_reduce(run["t"], tau, average, "mean")
+        t, tau = run["t"], run["tau"][joint]
+        ax.plot(t, tau, color=f"C{k}", lw=0.3, alpha=0.35, label="every sample")
+        tb, mb = block_reduce(t, tau, average, "mean")
         ax.plot(tb, mb, color=f"C{k}", lw=1.2, label=f"mean over {average * 1e3:g} ms")
-        lo, hi = np.percentile(tau, [0.5, 99.5])
-        pad = 0.1 * (hi - lo) + 1e-6
-        ax.set_ylim(lo - pad, hi + pad)
-        ax.set_title(f"{_label(name)} (peak |tau| {np.max(np.abs(tau)):.0f} N m)", fontsize=9)
-        ax.grid(alpha=0.3)
+        bulk_limits(ax, [tau], int(np.searchsorted(t, STARTUP_S)))
+        ax.set_title(_label(name), fontsize=9)
+        startup_panel(start_ax, t, tau, color=f"C{k}", lw=0.8)
+        start_ax.set_title(f"first {STARTUP_S:g} s: peak {np.max(np.abs(tau)):.0f} N m", fontsize=8)
+        start_ax.tick_params(labelsize=7)
+        for a in (ax, start_ax):
+            a.grid(alpha=0.3)
         if k % cols == 0:
             ax.set_ylabel(f"$\\tau_{joint + 1}$ [N m]")
         if k == 0:
             ax.legend(fontsize=7, loc="upper right")
-    for ax in axes.flat[len(names):]:
-        ax.set_visible(False)
-    for ax in axes[-1]:
-        ax.set_xlabel("time [s]")
+        if k // cols == rows - 1 or k + cols >= len(names):
+            ax.set_xlabel("time [s]")
+            start_ax.set_xlabel("time [s]")
+    for k in range(len(names), rows * cols):
+        axes[k // cols, 2 * (k % cols)].set_visible(False)
+        axes[k // cols, 2 * (k % cols) + 1].set_visible(False)
     fig.suptitle(f"Fig {9 + joint}: control input, joint {joint + 1}")
     fig.tight_layout()
     return fig

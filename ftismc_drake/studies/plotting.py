@@ -14,6 +14,12 @@ from ftismc_drake.runs.io import save_figure  # noqa: E402
 
 # Above this many samples a plotted line is drawn as its min/max envelope (`envelope`).
 MAX_PLOTTED_POINTS = 4000
+# Control inputs are drawn as their band and mean over blocks of this length, s (`band`).
+AVERAGE_S = 0.05
+# The start-up panel of the input figures shows every sample of the first this many seconds.
+STARTUP_S = 0.2
+# The nominal u0 per task axis: dark, so that it reads on top of the light bands of u.
+NOMINAL_COLORS = ("black", "darkred", "darkgreen")
 
 
 def envelope(t: np.ndarray, y: np.ndarray, points: int = MAX_PLOTTED_POINTS) -> tuple[np.ndarray, np.ndarray]:
@@ -34,6 +40,48 @@ def envelope(t: np.ndarray, y: np.ndarray, points: int = MAX_PLOTTED_POINTS) -> 
     idx = np.hstack([first, second])  # each block's extremes in the order they occur
     rows = np.arange(blocks)[:, None]
     return tp[rows, idx].ravel(), yp[rows, idx].ravel()
+
+
+def block_reduce(t: np.ndarray, y: np.ndarray, width: float, how: str) -> tuple[np.ndarray, np.ndarray]:
+    """Reduces y over consecutive blocks of `width` seconds ("max_abs" of |y|, "min", "max" or
+    "mean" of y), returning the block mid-times and values: the envelope, the band or the average
+    of a chattering signal."""
+    dt = float(t[1] - t[0]) if t.size > 1 else width
+    n = max(1, int(round(width / dt)))
+    m = (y.size // n) * n
+    if m == 0:
+        return t, np.abs(y) if how == "max_abs" else y
+    blocks = y[:m].reshape(-1, n)
+    reduce = {"max_abs": lambda b: np.max(np.abs(b), axis=1), "min": lambda b: np.min(b, axis=1),
+              "max": lambda b: np.max(b, axis=1), "mean": lambda b: np.mean(b, axis=1)}[how]
+    return t[:m].reshape(-1, n).mean(axis=1), reduce(blocks)
+
+
+def band(ax, t: np.ndarray, y: np.ndarray, color: str, label: str, average: float = AVERAGE_S) -> None:
+    """y as a light band from its minimum to its maximum over `average`-second blocks, and its
+    block mean as a line on top. A torque that chatters at the 1 kHz sample rate fills its band
+    instead of painting a solid block, and lines drawn after it (the nominal u0) stay visible."""
+    tb, lo = block_reduce(t, y, average, "min")
+    _, hi = block_reduce(t, y, average, "max")
+    _, mean = block_reduce(t, y, average, "mean")
+    ax.fill_between(tb, lo, hi, color=color, alpha=0.22, lw=0)
+    ax.plot(tb, mean, color=color, lw=1.0, label=f"{label} (mean, band: min-max over {average * 1e3:g} ms)")
+
+
+def bulk_limits(ax, ys: list[np.ndarray], start: int = 0) -> None:
+    """y limits from the 0.5-99.5 percentile band of the samples from index `start` on, so that
+    a start-up peak (shown in its own panel) does not flatten the rest of the run."""
+    values = np.concatenate([np.ravel(y[start:]) for y in ys])
+    lo, hi = np.percentile(values, [0.5, 99.5])
+    pad = 0.1 * (hi - lo) + 1e-6
+    ax.set_ylim(lo - pad, hi + pad)
+
+
+def startup_panel(ax, t: np.ndarray, y: np.ndarray, window: float = STARTUP_S, **kwargs) -> None:
+    """Every sample of the first `window` seconds of y at full scale, held as the controller's
+    zero-order hold does: the start-up peak that the whole-run panel clips."""
+    mask = t <= window
+    ax.step(t[mask], y[mask], where="post", **kwargs)
 
 
 def _line(ax, t, y, *args, log: bool = False, **kwargs):
@@ -66,20 +114,40 @@ def tracking_figure(logs: dict[str, np.ndarray], title: str = ""):
 
 
 def inputs_figure(logs: dict[str, np.ndarray], title: str = ""):
-    """The task force u per task axis (eq 5's input; u0 dashed when an ISMC layer logs it) and
-    the joint torques tau the arm receives."""
+    """The task force u per task axis (eq 5's input) with the nominal u0 on top when an ISMC layer
+    logs it, and the joint torques tau the arm receives. Left, the whole run: u and tau as their
+    band and mean (`band`; a chattering torque would otherwise be a solid block), y range without
+    the start-up peak; right, every sample of the first STARTUP_S seconds at full scale."""
     t = logs["t"]
     d, n = logs["u"].shape[0], logs["tau"].shape[0]
-    fig, axes = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
+    fig, axes = plt.subplots(2, 2, figsize=(11, 6.5), sharex="col", gridspec_kw={"width_ratios": [3, 1]})
+    start = int(np.searchsorted(t, STARTUP_S))
     for i in range(d):
-        _line(axes[0], t, logs["u"][i], f"C{i}", lw=0.8, label=f"$u_{i + 1}$")
-        if "u0" in logs:
-            _line(axes[0], t, logs["u0"][i], f"C{i}--", lw=0.8, label=f"nominal $u_{{0,{i + 1}}}$")
-    axes[0].set_ylabel("task force $u$ [N]")
+        band(axes[0, 0], t, logs["u"][i], f"C{i}", f"$u_{i + 1}$")
+        startup_panel(axes[0, 1], t, logs["u"][i], color=f"C{i}", lw=0.9)
+    if "u0" in logs:
+        for i in range(d):
+            # Its block mean: under a chattering layer the nominal law's input chatters too.
+            tb, mean = block_reduce(t, logs["u0"][i], AVERAGE_S, "mean")
+            axes[0, 0].plot(tb, mean, color=NOMINAL_COLORS[i % len(NOMINAL_COLORS)], ls=(0, (4, 1.5)), lw=1.3,
+                            zorder=3, label=f"nominal $u_{{0,{i + 1}}}$ (mean over {AVERAGE_S * 1e3:g} ms)")
+            startup_panel(axes[0, 1], t, logs["u0"][i], color=NOMINAL_COLORS[i % len(NOMINAL_COLORS)],
+                          ls=(0, (4, 1.5)), lw=1.0, zorder=3)
+    bulk_limits(axes[0, 0], list(logs["u"]) + (list(logs["u0"]) if "u0" in logs else []), start)
+    axes[0, 0].set_ylabel("task force $u$ [N]")
     for j in range(n):
-        _line(axes[1], t, logs["tau"][j], f"C{j}", lw=0.8, label=f"$\\tau_{j + 1}$")
-    axes[1].set_ylabel("joint torque $\\tau$ [N m]")
-    return _finish_stacked(fig, axes, title, ncol=2)
+        band(axes[1, 0], t, logs["tau"][j], f"C{j}", f"$\\tau_{j + 1}$")
+        startup_panel(axes[1, 1], t, logs["tau"][j], color=f"C{j}", lw=0.9)
+    bulk_limits(axes[1, 0], list(logs["tau"]), start)
+    axes[1, 0].set_ylabel("joint torque $\\tau$ [N m]")
+    axes[0, 0].set_title(f"whole run (after {STARTUP_S:g} s in the y range)", fontsize=9)
+    axes[0, 1].set_title(f"first {STARTUP_S:g} s, every sample", fontsize=9)
+    axes[0, 1].set_ylabel("$u$ [N]")
+    axes[1, 1].set_ylabel("$\\tau$ [N m]")
+    for ax in axes[:, 1]:
+        ax.grid(alpha=0.3)
+    axes[1, 1].set_xlabel("time [s]")
+    return _finish_stacked(fig, axes[:, 0], title, ncol=2)
 
 
 def human_figure(logs: dict[str, np.ndarray], title: str = ""):
