@@ -44,6 +44,9 @@ from ftismc_drake.systems.task_space import AXIS_INDEX, TaskSelection
 DESIRED_RGBA = Rgba(0.1, 0.1, 0.1, 1.0)
 REFERENCE_RGBA = Rgba(0.95, 0.5, 0.05, 1.0)
 FORCE_RGBA = Rgba(0.85, 0.1, 0.55, 1.0)
+# Meshcat's default camera (meshcat's create_camera): a three.js PerspectiveCamera whose vertical
+# field of view is 75 degrees; in a window wider than tall that is the narrower of the two.
+MESHCAT_FOV_DEG = 75.0
 
 
 @dataclass
@@ -57,6 +60,13 @@ class AnimationConfig:
     line_width: width of the path lines, pixels (browsers may clamp it to 1).
     path_point_size: size of the points drawn along each path, m (what makes it visible).
     marker_radius: radius of the moving markers on the desired and reference paths, m.
+    camera_margin: added on every side of the bounding box the camera frames, m: the box holds
+        the arm's body origins, not its links' thickness (the shipped arms' links are at most
+        0.07 m in radius).
+    camera_fill: fraction of Meshcat's field of view the framed points may span (below 1 leaves
+        room around them).
+    camera_aspect: the narrowest window (width / height) in which the opening view shows every
+        framed point; 1.0 frames them in a square window and so in any landscape one.
     """
 
     frames_per_second: float = 32.0
@@ -64,6 +74,9 @@ class AnimationConfig:
     line_width: float = 3.0
     path_point_size: float = 0.005
     marker_radius: float = 0.012
+    camera_margin: float = 0.08
+    camera_fill: float = 0.9
+    camera_aspect: float = 1.0
 
 
 class MeshcatRecorder:
@@ -100,6 +113,8 @@ class Overlays:
     desired, reference: (3 x samples) paths, m.  frames: recording frame indices.
     desired_at, reference_at, ee_at: (3 x frames) marker positions, m.
     force_at: (3 x frames) human force in world coordinates, N.
+    arm_at: (3 x bodies*frames) every body origin of the arm at every frame, m (what the camera
+        must frame besides the paths).
     """
 
     desired: np.ndarray
@@ -109,6 +124,7 @@ class Overlays:
     reference_at: np.ndarray
     ee_at: np.ndarray
     force_at: np.ndarray
+    arm_at: np.ndarray
     config: AnimationConfig
 
     @classmethod
@@ -124,6 +140,12 @@ class Overlays:
         def ee_world(q: np.ndarray) -> np.ndarray:
             plant.SetPositions(context, q)
             return plant.CalcPointsPositions(context, frame, point, plant.world_frame())[:, 0]
+
+        bodies = [plant.get_body(b) for b in plant.GetBodyIndices(frame.model_instance())]
+
+        def body_origins(q: np.ndarray) -> np.ndarray:
+            plant.SetPositions(context, q)
+            return np.column_stack([plant.EvalBodyPoseInWorld(context, b).translation() for b in bodies])
 
         # A failed run's logs may end in a non-finite sample: draw what came before it.
         finite = np.all(np.isfinite(np.vstack([logs[k] for k in ("q", "x_d", "x_r", "f_e")])), axis=0)
@@ -149,6 +171,8 @@ class Overlays:
             reference_at=task_to_world(task, fill, at(logs["x_r"])),
             ee_at=np.column_stack([ee_world(q) for q in q_at.T]) if n_frames else np.zeros((3, 0)),
             force_at=S.T @ at(logs["f_e"]),
+            arm_at=(np.hstack([body_origins(q) for q in q_at.T]) if n_frames
+                    else body_origins(np.asarray(scenario.arm.q0, dtype=float))),
             config=config,
         )
 
@@ -195,19 +219,55 @@ class Overlays:
             animation.SetProperty(frame, "/human_force/shaft", "scale", [1.0, 1.0, length])
             animation.SetTransform(frame, "/human_force/head", RigidTransform(flip, [0.0, 0.0, length + head]))
 
-    def _aim_camera(self, meshcat: Meshcat) -> None:
-        """Looks at the paths, the arm, the arrow and the base from the side of the task plane."""
+    def framed_points(self) -> np.ndarray:
+        """Every point the opening view must show: both paths, the arm's body origins and end
+        effector at every frame, the force arrow's tips and the world origin (the base)."""
         peak = float(np.max(np.linalg.norm(self.force_at, axis=0), initial=0.0))
         tips = self.ee_at + (self.config.force_arrow_length / peak * self.force_at if peak > 0 else 0.0)
-        points = np.hstack([self.desired, self.reference, self.ee_at, tips, np.zeros((3, 1))])
-        lo, hi = points.min(axis=1), points.max(axis=1)
-        target = (lo + hi) / 2
-        extent = max(float(np.max(hi - lo)), 0.2)
-        flat = hi - lo < 1e-9  # a planar task: look along the plane's normal
+        return np.hstack([self.desired, self.reference, self.arm_at, self.ee_at, tips, np.zeros((3, 1))])
+
+    def camera_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """(camera position, target) in world, m: from the side of a planar task (along its
+        normal, a little from above), obliquely for a 3-D one; far enough to frame the points."""
+        points = self.framed_points()
+        flat = np.ptp(np.hstack([self.desired, self.reference]), axis=1) < 1e-9
         view = np.where(flat, -1.0, 0.0) if flat.any() else np.array([1.0, -1.2, 0.8])
         view = view + np.array([0.0, 0.0, 0.25])
-        view /= np.linalg.norm(view)
-        meshcat.SetCameraPose(target + 1.3 * extent * view, target)
+        return frame_camera(points, view, self.config.camera_margin,
+                            self.config.camera_fill * MESHCAT_FOV_DEG, self.config.camera_aspect)
+
+    def _aim_camera(self, meshcat: Meshcat) -> None:
+        position, target = self.camera_pose()
+        meshcat.SetCameraPose(position, target)
+
+
+def camera_axes(view: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(back, right, up) unit vectors of a camera looking along -`view` with world +z up, as
+    Meshcat's orbit controls keep it (`view` must not be vertical)."""
+    back = view / np.linalg.norm(view)
+    right = np.cross(-back, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    return back, right, np.cross(right, -back)
+
+
+def frame_camera(points: np.ndarray, view: np.ndarray, margin: float, fov_deg: float,
+                 aspect: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """(camera position, target), m, of a perspective camera looking along -`view` at the centre
+    of the points' bounding box, from the nearest distance at which every point (3 x N), grown
+    by `margin` m on every side, lies inside the field of view: `fov_deg` vertically (full
+    angle), and horizontally the angle a window of width/height `aspect` gives."""
+    back, right, up = camera_axes(view)
+    target = (points.min(axis=1) + points.max(axis=1)) / 2
+    rel = points - target[:, None]
+    half_v = np.radians(fov_deg) / 2
+    half_h = np.arctan(aspect * np.tan(half_v))
+    # A point at depth rel.back, lateral offsets rel.right and rel.up (each grown by the margin)
+    # is in view from distance d when |lateral| <= (d - depth) tan(half angle).
+    depth = rel.T @ back + margin
+    need = np.maximum((np.abs(rel.T @ right) + margin) / np.tan(half_h),
+                      (np.abs(rel.T @ up) + margin) / np.tan(half_v))
+    distance = float(np.max(depth + need))
+    return target + distance * back, target
 
 
 def task_to_world(task: TaskSelection, fill: np.ndarray, x: np.ndarray) -> np.ndarray:
