@@ -44,7 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from ftismc_drake.arms.plant import make_model_plant
-from ftismc_drake.station.diagram import task_selection
+from ftismc_drake.station.diagram import desired_trajectory, task_selection
 from ftismc_drake.systems.controllers.surfaces import make_surface
 from ftismc_drake.systems.controllers import LAYERS, split_name
 from ftismc_drake.runs.io import atomic_write_text, save_figure, write_json
@@ -53,7 +53,6 @@ from ftismc_drake.runs.parallel import run_jobs
 from ftismc_drake.systems.task_space import smallest_singular_value
 from ftismc_drake.station.scenario import Scenario, dump_scenario, load_scenario
 from ftismc_drake.systems.task_space import AXIS_INDEX, TaskKinematics
-from ftismc_drake.systems.trajectory import DesiredTrajectory
 
 
 def study_scenario(base: Scenario, duration: float) -> Scenario:
@@ -77,8 +76,7 @@ def initial_conditions(scenario: Scenario, n: int, min_singular: float, seed: in
     task = task_selection(scenario, plant)
     kin = TaskKinematics(plant, task)
     q_paper = np.asarray(scenario.arm.q0, dtype=float)
-    t = scenario.trajectory
-    ref0 = DesiredTrajectory(t.center, t.radius, t.rate, t.e1, t.e2, t.phase).evaluate(0.0)
+    ref0 = desired_trajectory(scenario).evaluate(0.0)
     d = task.dim
     x_r0, xdot_r0 = ref0[:d], ref0[d : 2 * d]
     reach = reach_of(plant, kin)

@@ -11,6 +11,7 @@ from ftismc_drake.runs.simulate import simulate
 from ftismc_drake.systems.controllers import (
     CONTROLLER_NAMES,
     BspGains,
+    ControllerSpec,
     IntegralSlidingModeLayer,
     NominalController,
     ReachingGains,
@@ -155,21 +156,17 @@ def test_discrete_sign_ftismc_bsp_tracks_better_than_1mm(paper):
 class PdFeedforward(NominalController):
     """A nominal the library does not ship: PD on the task plus the reference acceleration."""
 
-    def __init__(self, d, n, execution):
-        super().__init__(d, n, execution)
-
     def task_force(self, context):
-        tr = self._tracking(context)
+        tr = self.tracking(context)
         return np.linalg.solve(tr.ts.Xi, tr.xddot_r - tr.ts.Gamma - 900.0 * tr.e - 60.0 * tr.edot)
 
 
 def test_any_nominal_sits_under_the_unchanged_layer(paper):
     s = continuous(paper)
 
-    def factory(gains, model_plant, task, execution, q_posture):
-        layer = make_layer("ftismc", gains, task.dim, model_plant.num_velocities(), execution)
-        nominal = PdFeedforward(task.dim, model_plant.num_velocities(), execution)
-        return build_controller(nominal, layer, model_plant, task, gains.posture, q_posture, execution, "ftismc_pdff")
+    def factory(spec: ControllerSpec):
+        nominal = PdFeedforward(spec.task_dim, spec.num_velocities)
+        return build_controller(spec, nominal, make_layer("ftismc", spec), "ftismc_pdff")
 
     result = simulate(s, factory, duration=1.5)
     assert result.summary["controller"] == "ftismc_pdff"

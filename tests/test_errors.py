@@ -81,7 +81,7 @@ def test_missing_scenario_file(capsys, tmp_path):
 
 def test_unknown_controller_lists_the_valid_ones(capsys):
     msg = one_error(capsys, "run", "--controller", "ftismc_bspp")
-    assert msg.startswith("unknown controller 'ftismc_bspp'; valid names: ")
+    assert msg.startswith("--controller: unknown controller 'ftismc_bspp'; valid names: ")
     assert all(name in msg for name in CONTROLLER_NAMES)
 
 

@@ -8,7 +8,8 @@ import argparse
 from ftismc_drake.studies.bench import BENCH_CONTROLLERS, run_bench, table
 from ftismc_drake.systems.controllers.base import MODES
 from ftismc_drake.runs.io import write_json
-from ftismc_drake.cli.common import check_controller, scenario_from_args
+from ftismc_drake.systems.controllers import check_name
+from ftismc_drake.cli.common import scenario_from_args
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -25,7 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    names = [check_controller(n.strip()) for n in args.controllers.split(",") if n.strip()]
+    names = [check_name(n.strip(), "--controllers") for n in args.controllers.split(",") if n.strip()]
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
     if not names or not modes:
         raise ValueError("--controllers and --modes must each name at least one")

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 
-from ftismc_drake.systems.controllers import CONTROLLER_NAMES
 from ftismc_drake.station.scenario import Scenario, apply_overrides, load_scenario
 
 
@@ -33,9 +32,3 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
 
 def _apply(scenario: Scenario, text: str) -> Scenario:
     return apply_overrides(scenario, text)
-
-
-def check_controller(name: str) -> str:
-    if name not in CONTROLLER_NAMES:
-        raise ValueError(f"unknown controller {name!r}; valid names: {', '.join(CONTROLLER_NAMES)}")
-    return name

@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ftismc_drake.systems.controllers import TABLE1_CONTROLLERS
+from ftismc_drake.systems.controllers import TABLE1_CONTROLLERS, check_name
 from ftismc_drake.studies.reproduce import claim_verdicts, run_study
-from ftismc_drake.cli.common import add_scenario_arguments, check_controller, scenario_from_args
+from ftismc_drake.cli.common import add_scenario_arguments, scenario_from_args
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -26,7 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     scenario = scenario_from_args(args)
-    names = [check_controller(n.strip()) for n in args.controllers.split(",") if n.strip()]
+    names = [check_name(n.strip(), "--controllers") for n in args.controllers.split(",") if n.strip()]
     if not names:
         raise ValueError("--controllers names no controller")
     if args.workers is not None and args.workers < 1:

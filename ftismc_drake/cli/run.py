@@ -9,12 +9,15 @@ from pathlib import Path
 from ftismc_drake.runs.simulate import simulate
 from ftismc_drake.runs.io import write_json, write_npz, write_summary
 from ftismc_drake.studies.plotting import save_run_figures
-from ftismc_drake.cli.common import add_scenario_arguments, check_controller, scenario_from_args
+from ftismc_drake.station.diagram import resolve_controller
+from ftismc_drake.cli.common import add_scenario_arguments, scenario_from_args
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_scenario_arguments(parser)
-    parser.add_argument("--controller", required=True, help="controller name, e.g. ftismc_bsp")
+    parser.add_argument("--controller", required=True,
+                        help="a controller name, e.g. ftismc_bsp, or your own factory as module.path:factory "
+                             "(a module on PYTHONPATH) or path/to/file.py:factory (diagrams/custom_nominal.py)")
     parser.add_argument("--duration", type=float, default=None, help="simulated time, s")
     parser.add_argument("--out", default=None, help="output folder (default: results/<controller>)")
     parser.add_argument("--animate", default=None, metavar="FILE.html",
@@ -22,15 +25,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    name = check_controller(args.controller)
+    controller = resolve_controller(args.controller)
     scenario = scenario_from_args(args)
-    out = Path(args.out or Path("results") / name)
     recorder = None
     if args.animate:
         from ftismc_drake.studies.animation import MeshcatRecorder
 
         recorder = MeshcatRecorder()
-    result = simulate(scenario, name, before_build=recorder.add if recorder else None)
+    result = simulate(scenario, controller, before_build=recorder.add if recorder else None)
+    name = result.summary["controller"]
+    out = Path(args.out or Path("results") / name)
     if recorder:
         recorder.write_html(args.animate, scenario, result.logs)
     write_npz(out / "log.npz", result.logs)

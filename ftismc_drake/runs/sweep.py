@@ -307,13 +307,12 @@ def plan(spec: SweepSpec) -> list[SweepPoint]:
     Checks each point's scenario before anything runs, so a bad field or value stops the sweep
     with the field's name instead of filling the table with failures.
     """
-    from ftismc_drake.systems.controllers import CONTROLLER_NAMES
+    from ftismc_drake.systems.controllers import check_name
 
     if not spec.controllers:
         raise ConfigError("sweep.controllers", "needs at least one controller")
     for name in spec.controllers:
-        if name not in CONTROLLER_NAMES:
-            raise ConfigError("sweep.controllers", f"unknown controller {name!r}; valid names: {', '.join(CONTROLLER_NAMES)}")
+        check_name(name, "sweep.controllers")
     if spec.random and spec.samples < 1:
         raise ConfigError("sweep.samples", f"must be >= 1, got {spec.samples}")
     base = base_scenario(spec)

@@ -1,10 +1,15 @@
-"""Builds the paper's diagram (DESIGN.md) for a scenario and a controller, and simulates it."""
+"""Builds the closed-loop diagram of a scenario and a controller (the bridge from a Scenario to
+Drake systems: every system below is given parameters, never the scenario)."""
 
 from __future__ import annotations
 
 import dataclasses
+import importlib
+import importlib.util
+import sys
 from dataclasses import dataclass, field
-from typing import Callable
+from pathlib import Path
+from typing import Callable, Union
 
 import numpy as np
 from pydrake.geometry import SceneGraph
@@ -30,7 +35,14 @@ from ftismc_drake.arms.plant import (
 )
 from ftismc_drake.station.scenario import Scenario
 from ftismc_drake.systems.admittance import AdmittanceFilter
-from ftismc_drake.systems.controllers import Gains, make_controller, split_name
+from ftismc_drake.systems.controllers import (
+    ControllerFactory,
+    ControllerSpec,
+    Gains,
+    check_controller_diagram,
+    check_name,
+    make_controller,
+)
 from ftismc_drake.systems.controllers.base import Execution
 from ftismc_drake.systems.disturbance import LumpedDisturbance
 from ftismc_drake.systems.human_force import HumanForce
@@ -39,9 +51,9 @@ from ftismc_drake.systems.task_space import TaskKinematics, TaskSelection
 from ftismc_drake.systems.trajectory import DesiredTrajectory
 from ftismc_drake.util.validation import ConfigError
 
-# A controller factory takes what a controller needs and returns a diagram with the port
-# contract of `controllers.build_controller`; a registered name is the usual way to get one.
-ControllerFactory = Callable[[Gains, MultibodyPlant, TaskSelection, Execution, np.ndarray], Diagram]
+# A registered controller name (controllers.CONTROLLER_NAMES) or a factory of the controller
+# contract (controllers.contract.ControllerFactory).
+Controller = Union[str, ControllerFactory]
 
 # Called with (builder, plant, scene_graph) just before Build, to add systems that only watch
 # the loop (a Meshcat visualizer, extra loggers) without changing it.
@@ -112,20 +124,85 @@ def effective_gains(scenario: Scenario) -> Gains:
     return dataclasses.replace(scenario.gains, switching=switching)
 
 
+def desired_trajectory(scenario: Scenario) -> DesiredTrajectory:
+    """The desired path x_d of the scenario (eq 11 for the paper's): the one place it is made,
+    for the diagram, the preflight check and the studies alike."""
+    t = scenario.trajectory
+    return DesiredTrajectory(t.center, t.radius, t.rate, t.e1, t.e2, t.phase)
+
+
+def controller_spec(scenario: Scenario, model_plant: MultibodyPlant) -> ControllerSpec:
+    """What the scenario's controller is built from: its own model plant, the task as that model
+    measures it, the execution mode, the posture target and the gains it runs with."""
+    # The controller measures x from where its own model puts the initial end effector, as a
+    # robot computes it from its encoders (docs/arms.md, "Model mismatch"); the same task
+    # unless the model's lengths are wrong.
+    return ControllerSpec(
+        model_plant=model_plant,
+        task=task_selection(scenario, model_plant),
+        execution=execution_of(scenario),
+        q_posture=tuple(scenario.gains.posture.q_posture or scenario.arm.q0),
+        gains=effective_gains(scenario),
+    )
+
+
+def make_scenario_controller(controller: Controller, spec: ControllerSpec) -> Diagram:
+    """The controller diagram of a registered name or a factory, checked against the contract."""
+    if isinstance(controller, str):
+        return make_controller(controller, spec)
+    factory_name = getattr(controller, "__name__", type(controller).__name__)
+    ctrl = controller(spec)
+    check_controller_diagram(ctrl, spec, f"controller factory {factory_name!r}")
+    if not ctrl.get_name():  # the name keys the run's logs and summary
+        ctrl.set_name(factory_name)
+    return ctrl
+
+
+def resolve_controller(text: str, field: str = "--controller") -> Controller:
+    """The controller a user names: a registered name, or `module.path:factory` (a module on
+    the import path) or `path/to/file.py:factory` naming a `ControllerFactory`. A bad name, an
+    import that fails or a missing factory is a one-line ConfigError naming `field`."""
+    if ":" not in text:
+        return check_name(text, field)
+    module_name, _, attr = text.rpartition(":")
+    try:
+        if module_name.endswith(".py"):
+            path = Path(module_name)
+            if not path.is_file():
+                raise FileNotFoundError(f"no file {module_name}")
+            spec = importlib.util.spec_from_file_location(f"ftismc_user_{path.stem}", path)
+            module = importlib.util.module_from_spec(spec)
+            sys.modules[spec.name] = module  # so dataclasses and pickling in it find their module
+            spec.loader.exec_module(module)
+        else:
+            module = importlib.import_module(module_name)
+    except Exception as err:  # any failure of the user's module is reported as bad input
+        hint = (" (put its folder on PYTHONPATH, or give its file: path/to/module.py:factory)"
+                if isinstance(err, ModuleNotFoundError) else "")
+        detail = str(err).strip().splitlines()[0] if str(err).strip() else ""
+        raise ConfigError(field, f"cannot import {module_name!r}: {type(err).__name__}: {detail}{hint}") from err
+    factory = getattr(module, attr, None)
+    if factory is None:
+        raise ConfigError(field, f"{module_name!r} has no {attr!r}")
+    if not callable(factory):
+        raise ConfigError(field, f"{text!r} is a {type(factory).__name__}, not a controller factory")
+    return factory
+
+
 def build_diagram(
     scenario: Scenario,
-    controller: str | ControllerFactory,
+    controller: Controller,
     *,
     builder: DiagramBuilder | None = None,
     before_build: BeforeBuild | None = None,
 ) -> BuiltDiagram:
     """The full closed loop: trajectory -> admittance -> controller -> arm, with the human push,
-    the lumped disturbance, the run monitor and one logger for every signal. `controller` is a registered name
-    (see `controllers.CONTROLLER_NAMES`) or a factory with the controller port contract.
+    the lumped disturbance, the run monitor and one logger for every signal. `controller` is a
+    registered name (see `controllers.CONTROLLER_NAMES`) or a `ControllerFactory`.
     """
     scenario.validate()
     if isinstance(controller, str):
-        split_name(controller)  # unknown names fail before anything is built
+        check_name(controller)  # unknown names fail before anything is built
     builder = builder or DiagramBuilder()
     a, mm = scenario.arm, scenario.mismatch
     plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.0), builder)
@@ -146,6 +223,9 @@ def build_diagram(
         raise ConfigError("arm.ee_frame", f"no frame {a.ee_frame!r} in {a.model}; its frames: {', '.join(frames)}")
     if mm.joint_friction and len(mm.joint_friction) != n:
         raise ConfigError("mismatch.joint_friction", f"must have {n} entries for {a.model} (or none), got {len(mm.joint_friction)}")
+    q_posture = scenario.gains.posture.q_posture
+    if q_posture and len(q_posture) != n:
+        raise ConfigError("gains.posture.q_posture", f"must have {n} entries for {a.model} (or none), got {len(q_posture)}")
     if scenario.disturbance.enabled and not all(0 <= j < n for j in scenario.disturbance.joints):
         raise ConfigError("disturbance.joints", f"must be joint indices 0..{n - 1} of {a.model}, got {scenario.disturbance.joints}")
 
@@ -156,26 +236,11 @@ def build_diagram(
     )
     task = task_selection(scenario, plant)
     kin = TaskKinematics(plant, task)
-    # The controller measures x from where its own model puts the initial end effector, as a
-    # robot computes it from its encoders (docs/arms.md, "Model mismatch"); the same task
-    # unless the model's lengths are wrong.
-    model_task = task_selection(scenario, model_plant)
-    execution = execution_of(scenario)
-    q_posture = np.asarray(scenario.gains.posture.q_posture or a.q0, dtype=float)
-
-    gains = effective_gains(scenario)
-    if isinstance(controller, str):
-        name = controller
-        ctrl = make_controller(name, gains, model_plant, model_task, execution, q_posture)
-    else:
-        ctrl = controller(gains, model_plant, model_task, execution, q_posture)
-        name = ctrl.get_name()
+    ctrl = make_scenario_controller(controller, controller_spec(scenario, model_plant))
+    name = ctrl.get_name()
     builder.AddNamedSystem("controller", ctrl)
 
-    t = scenario.trajectory
-    traj = builder.AddNamedSystem(
-        "desired_trajectory", DesiredTrajectory(t.center, t.radius, t.rate, t.e1, t.e2, t.phase)
-    )
+    traj = builder.AddNamedSystem("desired_trajectory", desired_trajectory(scenario))
     world = add_world(builder, scenario, plant, task)
     human = world["human"]
     adm = scenario.admittance

@@ -22,9 +22,9 @@ import numpy as np
 from pydrake.multibody.tree import RevoluteJoint
 
 from ftismc_drake.systems.human_force import push_profile
+from ftismc_drake.station.diagram import desired_trajectory
 from ftismc_drake.station.scenario import Scenario
 from ftismc_drake.systems.task_space import TaskKinematics, smallest_singular_value
-from ftismc_drake.systems.trajectory import DesiredTrajectory
 from ftismc_drake.util.validation import ConfigError
 
 # Points closer than this (m) to their inverse-kinematics solution count as reached.
@@ -110,8 +110,7 @@ def admittance_offset(scenario: Scenario, times: np.ndarray) -> tuple[np.ndarray
 
 def desired_path(scenario: Scenario, times: np.ndarray) -> np.ndarray:
     """x_d(t) of eq 11 at `times`, (d x len(times)), from the trajectory system itself."""
-    t = scenario.trajectory
-    traj = DesiredTrajectory(t.center, t.radius, t.rate, t.e1, t.e2, t.phase)
+    traj = desired_trajectory(scenario)
     d = scenario.task_dim
     return np.column_stack([traj.evaluate(float(tk))[:d] for tk in times])
 

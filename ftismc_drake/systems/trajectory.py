@@ -26,6 +26,12 @@ class DesiredTrajectory(Diagram):
         self.e2 = np.asarray(e2, dtype=float)
         self.radius, self.rate, self.phase = float(radius), float(rate), float(phase)
         d = self.center.size
+        for name in ("e1", "e2"):
+            if getattr(self, name).shape != (d,):
+                raise ValueError(f"DesiredTrajectory.{name}: must have {d} entries (as center), "
+                                 f"got {getattr(self, name).size}")
+        if not (np.all(np.isfinite(self.center)) and np.isfinite([self.radius, self.rate, self.phase]).all()):
+            raise ValueError("DesiredTrajectory: center, radius, rate and phase must be finite")
         builder = DiagramBuilder()
         sine = builder.AddNamedSystem("sine", Sine(
             self.radius * np.hypot(self.e1, self.e2),

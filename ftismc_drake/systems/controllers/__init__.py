@@ -2,23 +2,33 @@
 
 A controller name is either a nominal law (`pid`, `ctc`, `bsp`) or `<layer>_<nominal>`, with
 layer `ismc` (linear surface), `ftismc_singular` (eq 12-17) or `ftismc` (nonsingular, eq 23-28).
+Every controller is built from one `ControllerSpec` (controllers.contract) by a factory:
+`make_controller(name, spec)` for a registered name, or a user's own function that composes
+its nominal law with `build_controller` (docs/architecture.md, "Controller contract").
 """
 
 
-from dataclasses import dataclass, field
-
-from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ZeroOrderHold
 
-from ftismc_drake.systems.task_space import TaskSelection, TaskSpaceModel
+from ftismc_drake.systems.task_space import TaskSpaceModel
 from ftismc_drake.systems.controllers.base import Execution, NominalController
 from ftismc_drake.systems.controllers.bsp import BspGains, FixedTimeBackstepping
+from ftismc_drake.systems.controllers.contract import (
+    CONTROLLER_INPUTS,
+    CONTROLLER_OUTPUTS,
+    LAYER_OUTPUTS,
+    ControllerFactory,
+    ControllerSpec,
+    Gains,
+    check_controller_diagram,
+)
 from ftismc_drake.systems.controllers.ctc import CtcGains, TaskCtc
-from ftismc_drake.systems.controllers.ismc import IntegralSlidingModeLayer, ReachingGains, SwitchingConfig
+from ftismc_drake.systems.controllers.ismc import IntegralSlidingModeLayer, SwitchingConfig
 from ftismc_drake.systems.controllers.pid import PidGains, TaskPid
-from ftismc_drake.systems.controllers.surfaces import SurfaceGains
+from ftismc_drake.systems.controllers.surfaces import ReachingGains, SurfaceGains, make_surface
 from ftismc_drake.systems.controllers.torque import PostureGains, TaskForceToTorque
+from ftismc_drake.util.validation import ConfigError
 
 NOMINALS = ("pid", "ctc", "bsp")
 LAYERS = {"ismc": "linear", "ftismc_singular": "fixed_time", "ftismc": "nonsingular"}
@@ -26,77 +36,70 @@ CONTROLLER_NAMES = NOMINALS + tuple(f"{layer}_{nom}" for layer in LAYERS for nom
 TABLE1_CONTROLLERS = ("pid", "ctc", "ismc_pid", "ismc_ctc", "ismc_bsp", "ftismc_bsp")
 
 
-@dataclass
-class Gains:
-    """Every controller's gains; each block is used by the controllers that need it."""
-
-    pid: PidGains = field(default_factory=PidGains)
-    ctc: CtcGains = field(default_factory=CtcGains)
-    bsp: BspGains = field(default_factory=BspGains)
-    surface: SurfaceGains = field(default_factory=SurfaceGains)
-    reaching: ReachingGains = field(default_factory=ReachingGains)
-    switching: SwitchingConfig = field(default_factory=SwitchingConfig)
-    posture: PostureGains = field(default_factory=PostureGains)
-
-    def validate(self, prefix: str = "gains") -> None:
-        for name in ("pid", "ctc", "bsp", "surface", "reaching", "switching", "posture"):
-            getattr(self, name).validate(f"{prefix}.{name}")
+def check_name(name: str, field: str = "controller") -> str:
+    """`name` if it is a registered controller, else a ConfigError naming `field` (the option or
+    scenario key it came from) and listing the valid names."""
+    if name not in CONTROLLER_NAMES:
+        raise ConfigError(field, f"unknown controller {name!r}; valid names: {', '.join(CONTROLLER_NAMES)}")
+    return name
 
 
 def split_name(name: str) -> tuple[str | None, str]:
     """'ftismc_bsp' -> ('ftismc', 'bsp'); 'pid' -> (None, 'pid'). Raises on unknown names."""
-    if name not in CONTROLLER_NAMES:
-        raise ValueError(
-            f"unknown controller {name!r}; valid names: {', '.join(CONTROLLER_NAMES)}"
-        )
-    if name in NOMINALS:
+    if check_name(name) in NOMINALS:
         return None, name
     layer, nominal = name.rsplit("_", 1)
     return layer, nominal
 
 
-def make_nominal(name: str, gains: Gains, d: int, n: int, execution: Execution) -> NominalController:
-    if name == "pid":
-        return TaskPid(gains.pid, d, n, execution)
-    if name == "ctc":
-        return TaskCtc(gains.ctc, d, n, execution)
-    if name == "bsp":
-        return FixedTimeBackstepping(gains.bsp, d, n, execution)
-    raise ValueError(f"unknown nominal controller {name!r}; valid: {', '.join(NOMINALS)}")
+def make_nominal(name: str, spec: ControllerSpec) -> NominalController:
+    """The shipped nominal law `name` (one of NOMINALS) with its gains from `spec`."""
+    d, n, g = spec.task_dim, spec.num_velocities, spec.gains
+    laws = {"pid": lambda: TaskPid(g.pid, d, n), "ctc": lambda: TaskCtc(g.ctc, d, n),
+            "bsp": lambda: FixedTimeBackstepping(g.bsp, d, n)}
+    if name not in laws:
+        raise ValueError(f"unknown nominal controller {name!r}; valid: {', '.join(NOMINALS)}")
+    return laws[name]()
 
 
-def make_layer(layer: str, gains: Gains, d: int, n: int, execution: Execution) -> IntegralSlidingModeLayer:
-    return IntegralSlidingModeLayer(
-        LAYERS[layer], gains.surface, gains.reaching, gains.switching, d, n, execution
-    )
+def make_layer(layer: str, spec: ControllerSpec) -> IntegralSlidingModeLayer:
+    """The ISMC layer `layer` (a key of LAYERS) with its surface and gains from `spec`."""
+    if layer not in LAYERS:
+        raise ValueError(f"unknown ISMC layer {layer!r}; valid: {', '.join(LAYERS)}")
+    g = spec.gains
+    surface = make_surface(LAYERS[layer], g.surface)
+    return IntegralSlidingModeLayer(surface, g.reaching, g.switching, spec.task_dim, spec.num_velocities)
 
 
 def build_controller(
-    nominal: LeafSystem,
-    layer: IntegralSlidingModeLayer | None,
-    model_plant: MultibodyPlant,
-    task: TaskSelection,
-    posture: PostureGains,
-    q_posture,
-    execution: Execution,
+    spec: ControllerSpec,
+    nominal: NominalController,
+    layer: IntegralSlidingModeLayer | None = None,
     name: str = "controller",
 ) -> Diagram:
     """Composes TaskSpaceModel -> nominal [-> ISMC layer] -> J^T u into one controller diagram.
 
-    The diagram's ports are the contract every controller shares:
+    The diagram's ports are the contract every controller shares (controllers.contract):
       input  `plant_state` ([q; v]), input `reference` ([x_r; xdot_r; xddot_r]);
       output `generalized_force` (tau), `task_force` (u) and, with a layer, `sliding_variable`
       (sigma) and `nominal_task_force` (u0).
+    `nominal` is any system with the `NominalController` ports, sized for `spec`.
     A law with an `integral` input gets a Drake integrator (`Execution.integrator`) closing it
     with its `integrand` output. In discrete mode the outputs pass through zero-order holds at
     the controller period, so the arm sees a torque computed from the state sampled at t_k and
     held until t_k+1, and between samples the simulator evaluates none of the laws.
     """
-    d, n = task.dim, model_plant.num_velocities()
+    d, n, execution = spec.task_dim, spec.num_velocities, spec.execution
+    for role, law in (("nominal", nominal), ("layer", layer)):
+        if law is not None and law.GetOutputPort("task_force").size() != d:
+            raise ValueError(f"build_controller: the {role} writes {law.GetOutputPort('task_force').size()} "
+                             f"task forces; the task has {d} axes")
     builder = DiagramBuilder()
-    model = builder.AddNamedSystem("task_space_model", TaskSpaceModel(model_plant, task))
+    model = builder.AddNamedSystem("task_space_model", TaskSpaceModel(spec.model_plant, spec.task))
     builder.AddNamedSystem("nominal", nominal)
-    to_torque = builder.AddNamedSystem("to_torque", TaskForceToTorque(d, n, posture, q_posture))
+    to_torque = builder.AddNamedSystem(
+        "to_torque", TaskForceToTorque(d, n, spec.gains.posture, spec.q_posture)
+    )
     builder.ExportInput(model.get_input_port(), "plant_state")
     ref = builder.ExportInput(nominal.GetInputPort("reference"), "reference")
     if layer is not None:
@@ -134,25 +137,18 @@ def build_controller(
     return diagram
 
 
-def make_controller(
-    name: str,
-    gains: Gains,
-    model_plant: MultibodyPlant,
-    task: TaskSelection,
-    execution: Execution,
-    q_posture,
-) -> Diagram:
-    """The controller diagram for a registered name, e.g. make_controller("ftismc_bsp", ...)."""
+def make_controller(name: str, spec: ControllerSpec) -> Diagram:
+    """The controller diagram for a registered name, e.g. make_controller("ftismc_bsp", spec)."""
     layer_name, nominal_name = split_name(name)
-    d, n = task.dim, model_plant.num_velocities()
-    nominal = make_nominal(nominal_name, gains, d, n, execution)
-    layer = make_layer(layer_name, gains, d, n, execution) if layer_name else None
-    return build_controller(nominal, layer, model_plant, task, gains.posture, q_posture, execution, name)
+    layer = make_layer(layer_name, spec) if layer_name else None
+    return build_controller(spec, make_nominal(nominal_name, spec), layer, name)
 
 
 __all__ = [
-    "BspGains", "CONTROLLER_NAMES", "CtcGains", "Execution", "FixedTimeBackstepping", "Gains",
-    "IntegralSlidingModeLayer", "NOMINALS", "PidGains", "PostureGains", "ReachingGains",
-    "SurfaceGains", "SwitchingConfig", "TABLE1_CONTROLLERS", "TaskCtc", "TaskPid",
-    "build_controller", "make_controller", "make_layer", "make_nominal", "split_name",
+    "BspGains", "CONTROLLER_INPUTS", "CONTROLLER_NAMES", "CONTROLLER_OUTPUTS", "ControllerFactory",
+    "ControllerSpec", "CtcGains", "Execution", "FixedTimeBackstepping", "Gains",
+    "IntegralSlidingModeLayer", "LAYERS", "LAYER_OUTPUTS", "NOMINALS", "NominalController", "PidGains",
+    "PostureGains", "ReachingGains", "SurfaceGains", "SwitchingConfig", "TABLE1_CONTROLLERS", "TaskCtc",
+    "TaskPid", "build_controller", "check_controller_diagram", "check_name", "make_controller",
+    "make_layer", "make_nominal", "split_name",
 ]

@@ -37,6 +37,12 @@ class Execution:
     mode: str = "continuous"
     period: float = 1e-3
 
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"Execution.mode: must be one of {', '.join(MODES)}, got {self.mode!r}")
+        if not self.period > 0.0:
+            raise ValueError(f"Execution.period: must be > 0 s, got {self.period}")
+
     @property
     def discrete(self) -> bool:
         return self.mode == "discrete"
@@ -89,11 +95,13 @@ class TaskSpaceLaw(LeafSystem):
              [, `integrand` (z_dot), through `_declare_integrand`].
     """
 
-    def __init__(self, task_dim: int, num_velocities: int, execution: Execution):
+    def __init__(self, task_dim: int, num_velocities: int):
         super().__init__()
+        if not 1 <= task_dim <= num_velocities:
+            raise ValueError(f"{type(self).__name__}: task_dim must be 1..num_velocities = {num_velocities}, "
+                             f"got {task_dim}")
         self._d = task_dim
         self._n = num_velocities
-        self._execution = execution
         self._task_port = self.DeclareAbstractInputPort(
             "task_state", AbstractValue.Make(TaskState.zeros(task_dim, num_velocities))
         )
@@ -114,7 +122,8 @@ class TaskSpaceLaw(LeafSystem):
             prerequisites_of_calc=set(tickets),
         )
 
-    def _integral(self, context: Context) -> np.ndarray:
+    def integral(self, context: Context) -> np.ndarray:
+        """z, this law's integral state (empty for a law without one)."""
         if self._z_port is None:
             return np.zeros(0)
         return self._z_port.Eval(context)
@@ -125,7 +134,8 @@ class TaskSpaceLaw(LeafSystem):
         return self._z_size
 
     # ---- inputs -------------------------------------------------------------------------
-    def _tracking(self, context: Context) -> Tracking:
+    def tracking(self, context: Context) -> Tracking:
+        """The tracking error e = x - x_r and what a law needs with it, as numpy arrays."""
         ts: TaskState = self._task_port.Eval(context)
         ref = self._ref_port.Eval(context)
         d = self._d
@@ -161,19 +171,20 @@ class TaskSpaceLaw(LeafSystem):
 
 class NominalController(TaskSpaceLaw):
     """A nominal law u0 = f(task state, reference[, integral]); subclasses define `task_force`
-    and, with an integral, `_integrand`.
+    (reading `tracking(context)`) and, with an integral of `integral` entries, `integrand`
+    (its z_dot; `task_force` reads z from `integral(context)`).
 
     Any system with this contract can sit under the ISMC layer (section 3.4, remark).
     """
 
-    def __init__(self, task_dim: int, num_velocities: int, execution: Execution, integral: int = 0):
-        super().__init__(task_dim, num_velocities, execution)
+    def __init__(self, task_dim: int, num_velocities: int, integral: int = 0):
+        super().__init__(task_dim, num_velocities)
         if integral:
             self._declare_integral(integral)
-            self._declare_integrand(self._integrand, self._input_tickets() | self._integral_tickets())
+            self._declare_integrand(self.integrand, self._input_tickets() | self._integral_tickets())
         self._declare_task_force(self.task_force)
 
-    def _integrand(self, context: Context) -> np.ndarray:
+    def integrand(self, context: Context) -> np.ndarray:
         """Time derivative of the integral state; overridden by laws that have one."""
         raise NotImplementedError
 

@@ -71,9 +71,9 @@ class FixedTimeBackstepping(NominalController):
     u0 = Xi^-1 (-Gamma + alpha_s_dot - l1 s2 - l2 [s2]^a - l3 [s2]^b)   (eq 30, erratum 8).
     """
 
-    def __init__(self, gains: BspGains, task_dim: int, num_velocities: int, execution):
+    def __init__(self, gains: BspGains, task_dim: int, num_velocities: int):
         self.gains = gains
-        super().__init__(task_dim, num_velocities, execution)
+        super().__init__(task_dim, num_velocities)
 
     def task_force(self, context: Context) -> np.ndarray:
         g, tr = self.gains, self._axis_tracking(context)

@@ -29,9 +29,9 @@ class CtcGains:
 class TaskCtc(NominalController):
     """u0 = Xi^-1 (xddot_r - Gamma - kd edot - kp e): exact linearisation of eq 5 without Psi."""
 
-    def __init__(self, gains: CtcGains, task_dim: int, num_velocities: int, execution):
+    def __init__(self, gains: CtcGains, task_dim: int, num_velocities: int):
         self.gains = gains
-        super().__init__(task_dim, num_velocities, execution)
+        super().__init__(task_dim, num_velocities)
 
     def task_force(self, context: Context) -> np.ndarray:
         kp, kd = self.gains.kp, self.gains.kd

@@ -19,15 +19,9 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, DiscreteValues, ValueProducer
 
 from ftismc_drake.systems.switching import SWITCHING_KINDS, sig, sign, switch
-from ftismc_drake.util.validation import (
-    require_choice,
-    require_greater,
-    require_nonnegative,
-    require_open_interval,
-    require_positive,
-)
-from ftismc_drake.systems.controllers.base import Execution, TaskSpaceLaw
-from ftismc_drake.systems.controllers.surfaces import SurfaceGains, make_surface
+from ftismc_drake.util.validation import require_choice, require_nonnegative, require_positive
+from ftismc_drake.systems.controllers.base import TaskSpaceLaw
+from ftismc_drake.systems.controllers.surfaces import ReachingGains, Surface
 
 
 @dataclass
@@ -59,35 +53,6 @@ class SwitchingConfig:
         require_positive(f"{prefix}.st_k2", self.st_k2)
 
 
-@dataclass
-class ReachingGains:
-    """The continuous part of the reaching law (Section 4: k3 = 20, k4 = 50, p = 5/7, q = 5/3).
-
-    k3, k4, p, q: fixed-time reaching terms k3 [sigma]^p + k4 [sigma]^q of eq 17.
-    linear_k: the linear reaching term k sigma of the traditional ISMC layer, 1/s.
-    """
-
-    k3: float = 20.0
-    k4: float = 50.0
-    p: float = 5.0 / 7.0
-    q: float = 5.0 / 3.0
-    linear_k: float = 20.0
-
-    def validate(self, prefix: str) -> None:
-        require_positive(f"{prefix}.k3", self.k3)
-        require_positive(f"{prefix}.k4", self.k4)
-        require_positive(f"{prefix}.linear_k", self.linear_k)
-        require_open_interval(f"{prefix}.p", self.p, 0.0, 1.0)
-        require_greater(f"{prefix}.q", self.q, 1.0)
-
-    def reaching_bound(self, task_dim: int) -> float:
-        """T_r of eq 22 / eq 28_5, seconds, for N = task_dim."""
-        p, q, N = self.p, self.q, task_dim
-        return 1.0 / (2 ** ((p + 1) / 2) * self.k3 * (1 - (p + 1) / 2)) + 1.0 / (
-            2 ** ((q + 1) / 2) * self.k4 * N ** ((1 - q) / 2) * ((q + 1) / 2 - 1)
-        )
-
-
 class LayerTerms(NamedTuple):
     """What the layer computes at one instant; every output port reads one cached copy."""
 
@@ -110,17 +75,14 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
 
     def __init__(
         self,
-        surface: str,
-        surface_gains: SurfaceGains,
+        surface: Surface,
         reaching: ReachingGains,
         switching: SwitchingConfig,
         task_dim: int,
         num_velocities: int,
-        execution: Execution,
     ):
-        super().__init__(task_dim, num_velocities, execution)
-        self.surface_kind = surface
-        self._surface = make_surface(surface, surface_gains)
+        super().__init__(task_dim, num_velocities)
+        self._surface = surface
         self.reaching, self.switching = reaching, switching
         self._sta = switching.kind == "super_twisting"
         self._gain_sw = switching.rho + switching.epsilon
@@ -150,6 +112,11 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
             prerequisites_of_calc=self._input_tickets(),
         )
         self._declare_integrand(lambda c: self._eval_terms(c).z_dot, terms_ticket)
+
+    @property
+    def surface(self) -> Surface:
+        """The sliding surface; it also gives the continuous reaching term of eq 17."""
+        return self._surface
 
     def _eval_terms(self, context: Context) -> LayerTerms:
         return self._terms.Eval(context)
@@ -191,11 +158,8 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
     def _switching_accel(self, sigma: float, w: float) -> float:
         """The task acceleration -(rho+eps) sw(sigma) - reach(sigma) of eq 17 (before Xi^-1),
         on one axis; w is that axis's super-twisting state (unused otherwise)."""
-        sw, r = self.switching, self.reaching
-        if self.surface_kind == "linear":
-            reach = r.linear_k * sigma
-        else:
-            reach = r.k3 * sig(sigma, r.p) + r.k4 * sig(sigma, r.q)
+        sw = self.switching
+        reach = self._surface.reach(sigma, self.reaching)
         if self._sta:
             return -sw.st_k1 * sig(sigma, 0.5) + w - reach
         return -self._gain_sw * switch(sigma, sw.kind, sw.phi) - reach

@@ -7,7 +7,7 @@ import numpy as np
 from pydrake.systems.framework import Context
 
 from ftismc_drake.util.validation import require_nonnegative, require_positive
-from ftismc_drake.systems.controllers.base import Execution, NominalController
+from ftismc_drake.systems.controllers.base import NominalController
 
 
 @dataclass
@@ -30,15 +30,15 @@ class PidGains:
 class TaskPid(NominalController):
     """u0 = -(kp e + kd edot + ki int e); model-free, so gravity is left to the integral."""
 
-    def __init__(self, gains: PidGains, task_dim: int, num_velocities: int, execution: Execution):
+    def __init__(self, gains: PidGains, task_dim: int, num_velocities: int):
         self.gains = gains
-        super().__init__(task_dim, num_velocities, execution, integral=task_dim)
+        super().__init__(task_dim, num_velocities, integral=task_dim)
 
-    def _integrand(self, context: Context) -> np.ndarray:
+    def integrand(self, context: Context) -> np.ndarray:
         return np.array(self._axis_tracking(context).e)
 
     def task_force(self, context: Context) -> np.ndarray:
         g, tr = self.gains, self._axis_tracking(context)
         kp, kd, ki = g.kp, g.kd, g.ki
         return np.array([-(kp * e + kd * edot + ki * z)
-                         for e, edot, z in zip(tr.e, tr.edot, self._integral(context).tolist())])
+                         for e, edot, z in zip(tr.e, tr.edot, self.integral(context).tolist())])

@@ -1,8 +1,10 @@
-"""Sliding surfaces s(e, edot) for the integral sliding-mode layer.
+"""Sliding surfaces s(e, edot) for the integral sliding-mode layer, with their reaching laws.
 
 Each surface gives s, the part of s_dot that the nominal closed loop would produce (the
 integrand of eq 14 / eq 25 once the model's e_ddot = Xi u0 + Gamma - xddot_r is substituted),
-and the factor T1 that scales sigma_dot (1 except for the nonsingular surface, eq 27).
+the factor T1 that scales sigma_dot (1 except for the nonsingular surface, eq 27), and the
+continuous reaching term that goes with it in eq 17: linear for the linear surface,
+fixed-time for the two fixed-time surfaces.
 """
 
 
@@ -62,13 +64,44 @@ class SurfaceGains:
         return 1.0 / (self.k5 * (1.0 - self.m)) + 1.0 / (self.k6 * (self.n - 1.0))
 
 
+@dataclass
+class ReachingGains:
+    """The continuous part of the reaching law (Section 4: k3 = 20, k4 = 50, p = 5/7, q = 5/3).
+
+    k3, k4, p, q: fixed-time reaching terms k3 [sigma]^p + k4 [sigma]^q of eq 17.
+    linear_k: the linear reaching term k sigma of the traditional ISMC layer, 1/s.
+    """
+
+    k3: float = 20.0
+    k4: float = 50.0
+    p: float = 5.0 / 7.0
+    q: float = 5.0 / 3.0
+    linear_k: float = 20.0
+
+    def validate(self, prefix: str) -> None:
+        require_positive(f"{prefix}.k3", self.k3)
+        require_positive(f"{prefix}.k4", self.k4)
+        require_positive(f"{prefix}.linear_k", self.linear_k)
+        require_open_interval(f"{prefix}.p", self.p, 0.0, 1.0)
+        require_greater(f"{prefix}.q", self.q, 1.0)
+
+    def reaching_bound(self, task_dim: int) -> float:
+        """T_r of eq 22 / eq 28_5, seconds, for N = task_dim."""
+        p, q, N = self.p, self.q, task_dim
+        return 1.0 / (2 ** ((p + 1) / 2) * self.k3 * (1 - (p + 1) / 2)) + 1.0 / (
+            2 ** ((q + 1) / 2) * self.k4 * N ** ((1 - q) / 2) * ((q + 1) / 2 - 1)
+        )
+
+
+
 def _at_least(x, floor: float):
     return max(x, floor) if isinstance(x, float) else np.maximum(x, floor)
 
 
 class Surface:
     """Interface: value(e, edot), nominal_rate(e, edot, eddot_nom), gain(e, edot), each
-    elementwise over the task axes, on floats (the layer's per-axis hot path) or arrays."""
+    elementwise over the task axes, on floats (the layer's per-axis hot path) or arrays, and
+    reach(sigma, gains), the continuous reaching term of eq 17 on one axis."""
 
     def value(self, e: np.ndarray, edot: np.ndarray) -> np.ndarray:
         raise NotImplementedError
@@ -78,6 +111,10 @@ class Surface:
 
     def gain(self, e: np.ndarray, edot: np.ndarray) -> np.ndarray:
         return 1.0 if isinstance(e, float) else np.ones_like(e)
+
+    def reach(self, sigma: float, r: ReachingGains) -> float:
+        # eq 17: k3 [sigma]^p + k4 [sigma]^q, the fixed-time reaching of both fixed-time surfaces.
+        return r.k3 * sig(sigma, r.p) + r.k4 * sig(sigma, r.q)
 
 
 class LinearSurface(Surface):
@@ -91,6 +128,10 @@ class LinearSurface(Surface):
 
     def nominal_rate(self, e, edot, eddot):
         return eddot + self.c * edot
+
+    def reach(self, sigma, r):
+        # The traditional ISMC layer reaches with a linear term k sigma instead of eq 17's.
+        return r.linear_k * sigma
 
 
 class FixedTimeSurface(Surface):
@@ -134,7 +175,11 @@ class NonsingularSurface(Surface):
         return edot + self.gain(e, edot) * (eddot + T2)  # integrand of eq 25, parenthesis as eq 24
 
 
+SURFACE_CLASSES = {"linear": LinearSurface, "fixed_time": FixedTimeSurface, "nonsingular": NonsingularSurface}
+
+
 def make_surface(kind: str, gains: SurfaceGains) -> Surface:
-    return {"linear": LinearSurface, "fixed_time": FixedTimeSurface, "nonsingular": NonsingularSurface}[
-        kind
-    ](gains)
+    """The surface of a kind in SURFACES, with its gains."""
+    if kind not in SURFACE_CLASSES:
+        raise ValueError(f"surface kind: must be one of {', '.join(SURFACES)}, got {kind!r}")
+    return SURFACE_CLASSES[kind](gains)

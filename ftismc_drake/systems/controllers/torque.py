@@ -46,6 +46,9 @@ class TaskForceToTorque(LeafSystem):
         super().__init__()
         self._kp, self._kd, self._zeta = posture.kp, posture.kd, posture.damping_ratio
         self._q_posture = np.asarray(q_posture, dtype=float)
+        if self._q_posture.shape != (num_velocities,):
+            raise ValueError(f"TaskForceToTorque: q_posture must have {num_velocities} entries (one per joint), "
+                             f"got {self._q_posture.size}")
         self._redundant = num_velocities > task_dim
         self._task_port = self.DeclareAbstractInputPort(
             "task_state", AbstractValue.Make(TaskState.zeros(task_dim, num_velocities))
