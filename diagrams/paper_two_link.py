@@ -4,8 +4,8 @@ push, and the proposed FTISMC+BSP controller.
     python diagrams/paper_two_link.py      # rewrites paper_two_link.svg and _controller.svg
 
 Swap the controller in the one marked line: any name in ftismc_drake.systems.controllers.CONTROLLER_NAMES
-(e.g. "pid", "ismc_ctc", "ftismc_singular_bsp"), or your own factory with the controller port
-contract (ftismc_drake.station.diagram.ControllerFactory). The rest of the loop does not change.
+(e.g. "pid", "ismc_ctc", "ftismc_singular_bsp"), or your own ControllerFactory (see
+custom_nominal.py and docs/architecture.md, "Controller contract"). The rest of the loop does not change.
 """
 
 from ftismc_drake.station.diagram import build_diagram

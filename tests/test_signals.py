@@ -168,3 +168,26 @@ def test_human_force_pushes_the_arm_in_a_continuous_simulation(two_link):
     # Without the push, or pushed the other way, the arm ends elsewhere.
     assert np.max(np.abs(solve(0.0) - ref)) > 0.05 and np.max(np.abs(solve(-1.0) - ref)) > 0.05
     np.testing.assert_allclose(x_drake, ref, atol=1e-8)
+
+
+def test_systems_check_their_parameters_at_construction(two_link):
+    """A system given parameters that cannot fit each other (or its plant) refuses them with one
+    line naming the parameter, as Drake's own systems do; the scenario never reaches them."""
+    from ftismc_drake.arms.plant import set_joint_damping
+    from ftismc_drake.systems.controllers.torque import PostureGains, TaskForceToTorque
+    from ftismc_drake.systems.disturbance import LumpedDisturbance
+
+    S = np.eye(3)[:2]
+    cases = [
+        (lambda: DesiredTrajectory([0, 0], 0.14, 0.5, [1, 0, 0], [0, 1]), r"^DesiredTrajectory.e1: must have 2 entries"),
+        (lambda: AdmittanceFilter([20, 20], [20], [100, 100]), r"^AdmittanceFilter.damping: must have 2 entries"),
+        (lambda: AdmittanceFilter([0, 20], [20, 20], [100, 100]), r"^AdmittanceFilter.mass: must be > 0"),
+        (lambda: HumanForce(two_link, "ee", [0, 0, 0], S, [5.0], 1.0, 3.0, 1.0), r"^HumanForce.amplitudes: must have 2"),
+        (lambda: HumanForce(two_link, "tip", [0, 0, 0], S, [5, 5], 1.0, 3.0, 1.0), r"^HumanForce.frame: no frame 'tip'"),
+        (lambda: LumpedDisturbance(2, (0, 2)), r"^LumpedDisturbance.joints: must be two distinct joint indices 0..1"),
+        (lambda: TaskForceToTorque(2, 2, PostureGains(), [0.1, 0.2, 0.3]), r"^TaskForceToTorque: q_posture must have 2"),
+        (lambda: set_joint_damping(two_link, [0.1]), r"^set_joint_damping: damping must have 2 entries"),
+    ]
+    for build, message in cases:
+        with pytest.raises(ValueError, match=message):
+            build()

@@ -1,4 +1,5 @@
-"""Building the simulated arm and the controller's model of it from a scenario."""
+"""Building the simulated arm and the controller's model of it, from a model name and its
+parameters (mass and length scales, payload, joint friction)."""
 
 from __future__ import annotations
 
@@ -39,6 +40,9 @@ def set_joint_damping(plant: MultibodyPlant, damping) -> None:
     joints = [
         plant.get_joint(i) for i in plant.GetJointIndices() if isinstance(plant.get_joint(i), RevoluteJoint)
     ]
+    if len(damping) != len(joints):
+        raise ValueError(f"set_joint_damping: damping must have {len(joints)} entries (one per revolute joint), "
+                         f"got {len(damping)}")
     for joint, value in zip(joints, damping):
         joint.set_default_damping(float(value))
 

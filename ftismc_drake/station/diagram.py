@@ -226,8 +226,9 @@ def build_diagram(
     q_posture = scenario.gains.posture.q_posture
     if q_posture and len(q_posture) != n:
         raise ConfigError("gains.posture.q_posture", f"must have {n} entries for {a.model} (or none), got {len(q_posture)}")
-    if scenario.disturbance.enabled and not all(0 <= j < n for j in scenario.disturbance.joints):
-        raise ConfigError("disturbance.joints", f"must be joint indices 0..{n - 1} of {a.model}, got {scenario.disturbance.joints}")
+    joints = scenario.disturbance.joints
+    if scenario.disturbance.enabled and (len(set(joints)) != 2 or not all(0 <= j < n for j in joints)):
+        raise ConfigError("disturbance.joints", f"must be two distinct joint indices 0..{n - 1} of {a.model}, got {joints}")
 
     model_plant = make_model_plant(
         a.model,

@@ -41,6 +41,11 @@ class AdmittanceFilter(Diagram):
         self.damping = np.asarray(damping, dtype=float)
         self.stiffness = np.asarray(stiffness, dtype=float)
         d = self.mass.size
+        for name in ("damping", "stiffness"):
+            if getattr(self, name).shape != (d,):
+                raise ValueError(f"AdmittanceFilter.{name}: must have {d} entries (as mass), got {getattr(self, name).size}")
+        if not np.all(self.mass > 0.0):
+            raise ValueError(f"AdmittanceFilter.mass: must be > 0 on every axis, got {self.mass.tolist()}")
         builder = DiagramBuilder()
         filt = builder.AddNamedSystem(
             "eq10", LinearSystem(*admittance_matrices(self.mass, self.damping, self.stiffness))

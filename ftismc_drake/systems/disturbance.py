@@ -50,6 +50,9 @@ class LumpedDisturbance(Diagram):
         super().__init__()
         self._n = int(num_velocities)
         self._joints = tuple(int(j) for j in joints)
+        if len(self._joints) != 2 or len(set(self._joints)) != 2 or not all(0 <= j < self._n for j in self._joints):
+            raise ValueError(f"LumpedDisturbance.joints: must be two distinct joint indices 0..{self._n - 1}, "
+                             f"got {list(joints)}")
         self._scale = float(scale)
         i, j = self._joints
         x = sym.MakeVectorVariable(2 * self._n, "x")  # [q; v]

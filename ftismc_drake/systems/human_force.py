@@ -113,6 +113,15 @@ class HumanForce(Diagram):
         ramp: float,
     ):
         super().__init__()
+        rows = np.asarray(selector).shape[0]
+        if np.size(amplitudes) != rows:
+            raise ValueError(f"HumanForce.amplitudes: must have {rows} entries (one per task axis), "
+                             f"got {np.size(amplitudes)}")
+        if not plant.HasFrameNamed(frame):
+            raise ValueError(f"HumanForce.frame: no frame {frame!r} in the plant")
+        if not (ramp > 0.0 and t_off >= t_on + 2.0 * ramp):
+            raise ValueError(f"HumanForce: needs ramp > 0 and t_off >= t_on + 2 ramp, got t_on = {t_on}, "
+                             f"t_off = {t_off}, ramp = {ramp}")
         self._amplitudes = np.array(amplitudes, dtype=float)
         self._amplitudes.flags.writeable = False  # the expression below was built from these
         self._t_on, self._t_off, self._ramp = float(t_on), float(t_off), float(ramp)
