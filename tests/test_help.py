@@ -1,5 +1,7 @@
 """What `ftismc <command> --help` tells a new user before they run anything."""
 
+import re
+
 import pytest
 
 from ftismc_drake.cli import main
@@ -16,9 +18,11 @@ def help_text(capsys, *command: str) -> str:
 
 def test_run_help_lists_every_controller_and_the_default_duration(capsys):
     text = help_text(capsys, "run")
-    missing = [name for name in CONTROLLER_NAMES if name not in text.replace(",", " ").split()]
+    words = set(re.findall(r"\w+", text))
+    missing = [name for name in CONTROLLER_NAMES if name not in words]
     assert not missing, f"`ftismc run --help` does not list {missing}"
     assert f"{load_scenario().duration:g} s for paper.yaml" in text
+    assert "module.path:factory" in text  # a user's own controller
 
 
 def test_bench_help_says_how_long_the_default_takes(capsys):

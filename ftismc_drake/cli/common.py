@@ -19,7 +19,9 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
 
 def controllers_help() -> str:
     return (f"controller name: a nominal law ({', '.join(NOMINALS)}) or <layer>_<nominal> with layer "
-            f"{', '.join(LAYERS)}; one of: {', '.join(CONTROLLER_NAMES)}")
+            f"{', '.join(LAYERS)}; one of: {', '.join(CONTROLLER_NAMES)}; or your own factory as "
+            "module.path:factory (a module on PYTHONPATH) or path/to/file.py:factory "
+            "(diagrams/custom_nominal.py)")
 
 
 def duration_help(what: str) -> str:
@@ -43,9 +45,3 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
 
 def _apply(scenario: Scenario, text: str) -> Scenario:
     return apply_overrides(scenario, text)
-
-
-def check_controller(name: str) -> str:
-    if name not in CONTROLLER_NAMES:
-        raise ValueError(f"unknown controller {name!r}; valid names: {', '.join(CONTROLLER_NAMES)}")
-    return name
