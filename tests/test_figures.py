@@ -70,3 +70,13 @@ def test_block_reduce(how, expected):
     t = np.arange(8) * 0.01
     tb, values = plotting.block_reduce(t, np.arange(8.0), 0.04, how)
     assert np.allclose(tb, [0.015, 0.055]) and np.allclose(values, expected)
+
+
+def test_input_figures_of_a_run_that_failed_at_the_start_still_draw():
+    logs = {k: v[..., :40].copy() for k, v in chattering_logs().items()}  # stopped at 0.04 s
+    logs["tau"][:, -3:] = np.nan  # the last samples of a diverged run
+    fig = plotting.inputs_figure(logs)
+    assert np.all(np.isfinite(fig.axes[2].get_ylim()))
+    plotting.plt.close(fig)
+    fig = paper_figures.input_figure({"ftismc_bsp": logs}, 0)
+    plotting.plt.close(fig)

@@ -72,6 +72,12 @@ def bulk_limits(ax, ys: list[np.ndarray], start: int = 0) -> None:
     """y limits from the 0.5-99.5 percentile band of the samples from index `start` on, so that
     a start-up peak (shown in its own panel) does not flatten the rest of the run."""
     values = np.concatenate([np.ravel(y[start:]) for y in ys])
+    values = values[np.isfinite(values)]
+    if values.size == 0:  # a run that failed before `start`, or whose samples are all NaN
+        values = np.concatenate([np.ravel(y) for y in ys])
+        values = values[np.isfinite(values)]
+        if values.size == 0:
+            return
     lo, hi = np.percentile(values, [0.5, 99.5])
     pad = 0.1 * (hi - lo) + 1e-6
     ax.set_ylim(lo - pad, hi + pad)
