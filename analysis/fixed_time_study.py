@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import io
 import sys
 import time
 from pathlib import Path
@@ -54,6 +53,7 @@ from ftismc_drake.systems.task_space import smallest_singular_value
 from ftismc_drake.station.scenario import Scenario, dump_scenario, load_scenario
 from ftismc_drake.systems.task_space import AXIS_INDEX, TaskKinematics
 from ftismc_drake.systems.trajectory import DesiredTrajectory
+from ftismc_drake.util.formatting import csv_text, first_line
 
 
 def study_scenario(base: Scenario, duration: float) -> Scenario:
@@ -143,7 +143,7 @@ def run_one(scenario_yaml: str, controller: str, q0: list[float], v0: list[float
     try:
         result = simulate(scenario, controller)
     except Exception as err:  # a run that fails is reported, not hidden
-        row.update(failed=f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}")
+        row.update(failed=f"{type(err).__name__}: {first_line(err)}")
         return row
     logs = result.logs
     plant = make_model_plant(scenario.arm.model)
@@ -181,15 +181,6 @@ def bounds_of(scenario: Scenario) -> dict:
 
 COLUMNS = ("ic", "controller", "target_norm", "e0_norm", "edot0_norm", "settling_e", "settling_s",
            "s_band", "max_abs_sigma", "max_abs_psi", "assumption1_holds", "final_abs_e", "max_abs_tau", "failed")
-
-
-def write_csv(path: Path, rows: list[dict]) -> None:
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, COLUMNS, extrasaction="ignore", lineterminator="\n")
-    writer.writeheader()
-    for row in rows:
-        writer.writerow({k: ("" if row.get(k) is None else row.get(k, "")) for k in COLUMNS})
-    atomic_write_text(path, buffer.getvalue())
 
 
 def plot(rows: list[dict], bounds: dict, controllers: list[str], band: float, duration: float):
@@ -271,7 +262,7 @@ def read_csv(path: Path) -> list[dict]:
                 if key in ("controller", "failed"):
                     row[key] = value
                 elif key == "assumption1_holds":
-                    row[key] = value == "True"
+                    row[key] = value.lower() == "true"
                 else:
                     row[key] = float(value) if value != "" else None
             rows.append(row)
@@ -339,7 +330,7 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(dict(row, ic=i // len(controllers), target_norm=ic["target_norm"]))
     out = Path(args.out)
     bounds = bounds_of(scenario)
-    write_csv(out / "fixed_time.csv", rows)
+    atomic_write_text(out / "fixed_time.csv", csv_text(COLUMNS, rows, float_spec=None))
     summary = {"bounds": bounds, "band_m": args.band, "s_bands": s_bands,
                "duration_s": args.duration, "initial_conditions": len(ics),
                "controllers": summarize(rows, controllers, bounds)}

@@ -23,8 +23,9 @@ Part 2, mismatch: ctc, ismc_bsp and ftismc_bsp on --scenario (default seven_link
   on the model's kinematics can see it. Writes DIR/mismatch.csv, DIR/mismatch.md and
   DIR/mismatch.png.
 
-Each run is saved as DIR/<part>/<case>/runs/<controller>/ by `reproduce.run_controller`, keyed
-by the scenario's hash, so a rerun reuses every finished run and simulates only what is missing.
+Each run is saved in the run store (`runs.store`) as DIR/<part>/<case>/runs/<controller>/, keyed
+by the scenario, controller and code, so a rerun reuses every finished run and simulates only
+what is missing.
 """
 
 from __future__ import annotations
@@ -44,10 +45,11 @@ from ftismc_drake.station.diagram import task_selection
 from ftismc_drake.systems.controllers import TABLE1_CONTROLLERS
 from ftismc_drake.runs.io import atomic_write_text, save_figure
 from ftismc_drake.runs.metrics import rmse
-from ftismc_drake.runs.parallel import run_jobs
-from ftismc_drake.studies.reproduce import csv_text, load_cached_summary, load_logs, run_controller, run_dir, scenario_digest
+from ftismc_drake.runs.store import Run, Saved, run_all
+from ftismc_drake.studies.reproduce import table1_runs
 from ftismc_drake.station.scenario import Scenario, dump_scenario, load_scenario
 from ftismc_drake.systems.task_space import TaskKinematics
+from ftismc_drake.util.formatting import cell_text, csv_text
 
 ARMS = ("three_link.yaml", "seven_link.yaml")
 MISMATCH_CONTROLLERS = ("ctc", "ismc_bsp", "ftismc_bsp")
@@ -87,16 +89,10 @@ KINDS = (
 Case = namedtuple("Case", "key folder text controllers")
 
 
-def with_duration(scenario: Scenario, duration: float | None) -> Scenario:
-    if duration is None:
-        return scenario
-    return yaml_load_typed(schema=Scenario, data=f"duration: {float(duration)!r}", defaults=scenario)
-
-
 def arm_cases(out: Path, duration: float | None) -> list[Case]:
     cases = []
     for file in ARMS:
-        s = with_duration(load_scenario(file), duration)
+        s = load_scenario(file, duration=duration)
         cases.append(Case(f"arm={s.name}", out / "arms" / s.name, dump_scenario(s), TABLE1_CONTROLLERS))
     return cases
 
@@ -118,42 +114,30 @@ def mismatch_cases(base: Scenario, out: Path) -> tuple[list[Case], dict[str, tup
     return cases, labels
 
 
-def run_cases(cases: list[Case], workers: int | None, start: float) -> dict[str, dict[str, tuple[Path, dict]]]:
-    """Runs what is not saved yet; returns, per case and controller, the run's folder and summary.
+def run_cases(cases: list[Case], workers: int | None, start: float) -> dict[str, dict[str, Saved]]:
+    """Runs what is not saved yet; returns, per case and controller, the saved run.
 
     Cases with the same scenario text (the shipped seven_link arm and the no-mismatch baseline)
     share their runs.
     """
-    found: dict[str, dict[str, tuple[Path, dict]]] = {c.key: {} for c in cases}
-    pending: dict[tuple[str, str], tuple[str, Path]] = {}  # (text, controller) -> (case key, folder)
-    waiting: list[tuple[Case, str]] = []
-    for case in cases:
-        digest = scenario_digest(case.text)
-        twins = [c.folder for c in cases if c.text == case.text]
-        for name in case.controllers:
-            saved = ((run_dir(f, name), load_cached_summary(run_dir(f, name), digest)) for f in twins)
-            hit = next(((folder, s) for folder, s in saved if s is not None), None)
-            if hit is not None:
-                found[case.key][name] = hit
-                continue
-            pending.setdefault((case.text, name), (case.key, run_dir(case.folder, name)))
-            waiting.append((case, name))
-    jobs = [(text, name, str(folder)) for (text, name), (_, folder) in pending.items()]
-    print(f"{len(jobs)} runs to do, {sum(map(len, found.values()))} reused", flush=True)
-    done = [0]
+    runs = {case.key: table1_runs(case.text, case.folder, case.controllers) for case in cases}
+    labels = {run.key: key for key, mine in runs.items() for run in mine}
+    done, total = 0, 0
 
-    def on_done(i: int, summary: dict) -> None:
-        done[0] += 1
-        text, name, _ = jobs[i]
-        print(f"[{done[0]}/{len(jobs)}] {pending[(text, name)][0]} {name}: {summary.get('status', 'ok')}, "
+    def on_plan(todo: list[Run], reused: list[Run]) -> None:
+        nonlocal total
+        total = len(todo)
+        print(f"{len(todo)} runs to do, {len(reused)} reused", flush=True)
+
+    def on_done(run: Run, summary: dict) -> None:
+        nonlocal done
+        done += 1
+        print(f"[{done}/{total}] {labels[run.key]} {run.controller}: {summary.get('status', 'ok')}, "
               f"rmse after 1 s {rmse_norm(summary):.3e} m, run {summary['wall_s']:.0f} s, "
               f"elapsed {time.perf_counter() - start:.0f} s", flush=True)
 
-    results = run_jobs(run_controller, jobs, workers=workers, on_done=on_done)
-    by_job = {(text, name): (Path(folder), r) for (text, name, folder), r in zip(jobs, results)}
-    for case, name in waiting:
-        found[case.key][name] = by_job[(case.text, name)]
-    return found
+    saved = iter(run_all([r for mine in runs.values() for r in mine], workers=workers, on_plan=on_plan, on_done=on_done))
+    return {key: {run.controller: next(saved) for run in mine} for key, mine in runs.items()}
 
 
 def rmse_norm(summary: dict) -> float:
@@ -166,11 +150,11 @@ def _rmse_norm(e: np.ndarray) -> float:
     return float(np.sqrt(np.sum(np.square(rmse(e))))) if e.size else float("nan")
 
 
-def log_scores(case: Case, folder: Path, kind: str) -> dict:
+def log_scores(case: Case, run: Saved, kind: str) -> dict:
     """Scores recomputed from a saved log after the window start: the error while the human
     does not push, and for length errors the error in the controller's own kinematics."""
     s = yaml_load_typed(schema=Scenario, data=case.text)
-    logs = load_logs(folder)
+    logs = run.log()
     keep = logs["t"] >= s.metrics.rmse_after
     quiet = keep & np.all(logs["f_e"] == 0.0, axis=0)
     scores = {"rmse_no_push": _rmse_norm((logs["x"] - logs["x_r"])[:, quiet]), "rmse_model_frame": None}
@@ -203,17 +187,13 @@ MISMATCH_COLUMNS = ("kind", "size", "unit", "controller", "rmse_after_1s", "rmse
                     "rmse_axes", "max_abs_psi", "rho", "assumption1_holds", "max_abs_tau", "status")
 
 
-def _g(value, spec: str = ".3e") -> str:
-    return "" if value is None else format(value, spec)
-
-
 def arms_markdown(rows: list[dict]) -> str:
     lines = ["| arm | controller | RMSE per axis, whole run [m] | RMSE of abs(e) after 1 s [m] | settling [s] | "
              "max abs(Psi) / rho [m/s^2] | peak abs(tau) [N m] |", "|---|---|---|---|---|---|---|"]
     for r in rows:
         psi = f"{r['max_abs_psi']:.1f} / {r['rho']:g}" + ("" if r["assumption1_holds"] else " (fails)")
-        lines.append(f"| {r['arm']} | {r['controller']} | {r['rmse_whole_run']} | {_g(r['rmse_after_1s'])} | "
-                     f"{_g(r['settling_time'], '.3f') or 'never'} | {psi} | {r['max_abs_tau']:.0f} |")
+        lines.append(f"| {r['arm']} | {r['controller']} | {r['rmse_whole_run']} | {cell_text(r['rmse_after_1s'], none='')} | "
+                     f"{cell_text(r['settling_time'], '.3f', none='never')} | {psi} | {r['max_abs_tau']:.0f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -225,9 +205,9 @@ def mismatch_markdown(rows: list[dict], metric: str) -> str:
         mine = {r["controller"]: r for r in rows if (r["kind"], r["size"]) == (kind, size)}
         cells = []
         for name in MISMATCH_CONTROLLERS:
-            cell = _g(mine[name][metric])
+            cell = cell_text(mine[name][metric], none='')
             if metric == "rmse_after_1s" and mine[name]["rmse_model_frame"] is not None:
-                cell += f" (model frame {_g(mine[name]['rmse_model_frame'])})"
+                cell += f" (model frame {cell_text(mine[name]['rmse_model_frame'], none='')})"
             cells.append(cell)
         ratio = mine["ctc"][metric] / mine["ftismc_bsp"][metric]
         lines.append(f"| {kind} | {size:g} {unit} | " + " | ".join(cells) + f" | {ratio:.0f} |")
@@ -279,7 +259,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     start = time.perf_counter()
     out = Path(args.out)
-    base = with_duration(load_scenario(args.scenario), args.duration)
+    base = load_scenario(args.scenario, duration=args.duration)
     cases: list[Case] = [] if args.skip_arms else arm_cases(out, args.duration)
     labels: dict[str, tuple[str, float]] = {}
     if not args.skip_mismatch:
@@ -292,7 +272,7 @@ def main(argv: list[str] | None = None) -> int:
         for case in cases[: len(ARMS)]:
             for name in TABLE1_CONTROLLERS:
                 rows.append({"arm": case.key.split("=", 1)[1], "controller": name,
-                             **summary_row(found[case.key][name][1])})
+                             **summary_row(found[case.key][name].summary)})
         atomic_write_text(out / "arms.csv", csv_text(ARM_COLUMNS, rows))
         atomic_write_text(out / "arms.md", arms_markdown(rows))
         print(arms_markdown(rows))
@@ -304,9 +284,9 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             kind, size = labels[case.key]
             for name in MISMATCH_CONTROLLERS:
-                folder, summary = found[case.key][name]
+                run = found[case.key][name]
                 rows.append({"kind": kind, "size": size, "unit": units[kind], "controller": name,
-                             **log_scores(case, folder, kind), **summary_row(summary)})
+                             **log_scores(case, run, kind), **summary_row(run.summary)})
         atomic_write_text(out / "mismatch.csv", csv_text(MISMATCH_COLUMNS, rows))
         tables = "".join(f"RMSE of |x - x_r| {window} [m]:\n\n{mismatch_markdown(rows, metric)}\n"
                          for metric, window in ROWS_OF_FIGURE)

@@ -16,8 +16,9 @@ One parameter is changed at a time from the paper's scenario (paper.yaml):
   window     the RMSE window starts at 0, 0.5, 1, 2, 5 s (no new runs: the baseline's logs).
 Only the controllers a parameter acts on are rerun (a_i: all six; rho and switching: the four
 ISMC controllers; CTC gains: ctc and ismc_ctc); the others keep the baseline's numbers, which
-are the same by construction. Each run is saved like `ftismc reproduce` saves it (resumable, keyed
-by the scenario hash), and the baseline is taken from --baseline when its saved runs match.
+are the same by construction. Each run is saved in the run store like `ftismc reproduce` saves it
+(resumable, keyed by scenario, controller and code), and the baseline is taken from --baseline
+when its saved runs match.
 
 Writes DIR/sensitivity.csv (one row per variant and controller), DIR/sensitivity_claims.csv
 (one row per variant, ranking claim, metric and axis), DIR/sensitivity_rmse.png and
@@ -38,12 +39,12 @@ from pydrake.common.yaml import yaml_load_typed
 from ftismc_drake.systems.controllers import TABLE1_CONTROLLERS
 from ftismc_drake.runs.io import atomic_write_text, save_figure
 from ftismc_drake.runs.metrics import rmse_after
-from ftismc_drake.runs.parallel import run_jobs
+from ftismc_drake.runs.store import STATUS_REJECTED, Run, run_all
 from ftismc_drake.studies.reproduce import (
-    RANKING_CLAIMS, RANKING_METRICS, claim_verdicts, csv_text, load_cached_summary, load_logs,
-    ranking, run_controller, run_dir, scenario_digest, table_rows,
+    RANKING_CLAIMS, RANKING_METRICS, claim_verdicts, ranking, table1_runs, table_rows,
 )
 from ftismc_drake.station.scenario import Scenario, dump_scenario, load_scenario
+from ftismc_drake.util.formatting import csv_text
 
 ISMC = ("ismc_pid", "ismc_ctc", "ismc_bsp", "ftismc_bsp")
 
@@ -79,34 +80,13 @@ BASELINE_LABELS = {"a_i": "5/5 N", "rho": "40", "ctc gains": "400/40", "switchin
 WINDOWS = (0.0, 0.5, 1.0, 2.0, 5.0)
 
 
-def _job(scenario_yaml: str, controller: str, folder: str) -> dict:
-    """run_controller, with a rejected or crashed run reported instead of ending the study."""
-    try:
-        return run_controller(scenario_yaml, controller, folder)
-    except Exception as err:
-        text = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        return {"controller": controller, "status": "rejected", "failure": text}
-
-
-def plan(base: Scenario, out: Path, baseline_dir: Path) -> tuple[dict, list, list]:
-    """The scenario text of every variant, the saved summaries that match, and the jobs to run."""
-    texts = {"baseline": dump_scenario(base)}
+def plan(base: Scenario, out: Path, baseline_dir: Path) -> dict[str, list[Run]]:
+    """The store's runs of every variant (the baseline's also found under --baseline)."""
+    runs = {"baseline": table1_runs(dump_scenario(base), out / "baseline", also=(baseline_dir,))}
     for v in VARIANTS:
-        texts[v.key] = dump_scenario(yaml_load_typed(schema=Scenario, data=v.override, defaults=base))
-    wanted = {"baseline": TABLE1_CONTROLLERS} | {v.key: v.controllers for v in VARIANTS}
-    summaries: dict[str, dict[str, dict]] = {key: {} for key in texts}
-    jobs, where = [], []
-    for key, names in wanted.items():
-        digest = scenario_digest(texts[key])
-        for name in names:
-            folders = [run_dir(out / key, name)] + ([run_dir(baseline_dir, name)] if key == "baseline" else [])
-            cached = next((s for f in folders if (s := load_cached_summary(f, digest)) is not None), None)
-            if cached is not None:
-                summaries[key][name] = cached
-                continue
-            jobs.append((texts[key], name, str(run_dir(out / key, name))))
-            where.append((key, name))
-    return summaries, jobs, where
+        text = dump_scenario(yaml_load_typed(schema=Scenario, data=v.override, defaults=base))
+        runs[v.key] = table1_runs(text, out / v.key, v.controllers)
+    return runs
 
 
 def window_summaries(logs: dict[str, dict[str, np.ndarray]], t0: float) -> dict[str, dict]:
@@ -125,22 +105,27 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=None)
     args = p.parse_args(argv)
     start = time.perf_counter()
-    base = load_scenario(args.scenario)
-    if args.duration is not None:
-        base = yaml_load_typed(schema=Scenario, data=f"duration: {args.duration!r}", defaults=base)
+    base = load_scenario(args.scenario, duration=args.duration)
     out, baseline_dir = Path(args.out), Path(args.baseline)
-    summaries, jobs, where = plan(base, out, baseline_dir)
-    print(f"{len(jobs)} runs to do, {sum(map(len, summaries.values()))} reused", flush=True)
-    done = [0]
+    runs = plan(base, out, baseline_dir)
+    variant_of = {run.key: key for key, mine in runs.items() for run in mine}
+    done, total = 0, 0
 
-    def on_done(i: int, summary: dict) -> None:
-        done[0] += 1
-        key, name = where[i]
-        print(f"[{done[0]}/{len(jobs)}] {key} {name}: {summary.get('status', 'ok')}, "
+    def on_plan(todo: list[Run], reused: list[Run]) -> None:
+        nonlocal total
+        total = len(todo)
+        print(f"{len(todo)} runs to do, {len(reused)} reused", flush=True)
+
+    def on_done(run: Run, summary: dict) -> None:
+        nonlocal done
+        done += 1
+        print(f"[{done}/{total}] {variant_of[run.key]} {run.controller}: {summary.get('status', 'ok')}, "
               f"elapsed {time.perf_counter() - start:.0f} s", flush=True)
 
-    for (key, name), summary in zip(where, run_jobs(_job, jobs, workers=args.workers, on_done=on_done)):
-        summaries[key][name] = summary
+    saved = iter(run_all([r for mine in runs.values() for r in mine], workers=args.workers, keep_going=True,
+                         on_plan=on_plan, on_done=on_done))
+    found = {key: {run.controller: next(saved) for run in mine} for key, mine in runs.items()}
+    summaries = {key: {name: s.summary for name, s in mine.items()} for key, mine in found.items()}
 
     # A variant's table: its own runs, and the baseline's for the controllers it does not touch.
     tables = {"baseline": summaries["baseline"]}
@@ -151,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     rows, claims = [], []
     for key, table in tables.items():
         parameter, value = labels[key]
-        ok = {n: s for n, s in table.items() if s.get("status") != "rejected"}
+        ok = {n: s for n, s in table.items() if s.get("status") != STATUS_REJECTED}
         for row in table_rows(ok):
             rows.append({"variant": key, "parameter": parameter, "value": value, **row, "failure": ""})
         for n, s in table.items():
@@ -162,7 +147,7 @@ def main(argv: list[str] | None = None) -> int:
         for verdict in claim_verdicts(ranking(ok, RANKING_METRICS)):
             claims.append({"variant": key, "parameter": parameter, "value": value,
                            "complete": complete, **verdict, "failing": "; ".join(verdict["failing"])})
-    logs = {n: load_logs(_folder_of(out, baseline_dir, n, summaries["baseline"][n])) for n in TABLE1_CONTROLLERS}
+    logs = {n: found["baseline"][n].log() for n in TABLE1_CONTROLLERS}
     for t0 in WINDOWS:
         key = f"window={t0:g}s"
         for verdict in claim_verdicts(ranking(window_summaries(logs, t0), ("rmse_window",))):
@@ -186,14 +171,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{claim}: holds in {held} of {total} variant checks")
     print(f"wrote {out} in {time.perf_counter() - start:.0f} s")
     return 0
-
-
-def _folder_of(out: Path, baseline_dir: Path, name: str, summary: dict) -> Path:
-    """Where the baseline run of `name` that `summary` came from is saved."""
-    for folder in (run_dir(out / "baseline", name), run_dir(baseline_dir, name)):
-        if load_cached_summary(folder, summary["scenario_sha256"]) is not None:
-            return folder
-    raise FileNotFoundError(f"baseline run of {name} not found")
 
 
 def robustness(claims: list[dict]) -> dict[str, tuple[int, int]]:

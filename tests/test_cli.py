@@ -44,3 +44,13 @@ def test_console_script_runs(tmp_path):
     )
     assert proc.returncode == 0, proc.stderr
     assert "ftismc_bsp" in proc.stdout and (tmp_path / "summary.json").exists()
+
+
+def test_default_output_folders_do_not_collide_across_scenarios(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    for scenario in ("paper.yaml", "three_link.yaml"):
+        assert main(["run", "--scenario", scenario, "--controller", "ctc", "--duration", "0.05"]) == 0
+    for name in ("paper", "three_link"):
+        summary = json.loads((tmp_path / "results" / name / "ctc" / "summary.json").read_text())
+        assert summary["scenario"] == name
+    assert "-> results/three_link/ctc" in capsys.readouterr().out

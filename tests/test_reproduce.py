@@ -8,6 +8,7 @@ import pytest
 
 from ftismc_drake.cli import main
 from ftismc_drake.systems.controllers import TABLE1_CONTROLLERS
+from ftismc_drake.runs.store import run_key
 from ftismc_drake.studies.reproduce import PAPER_TABLE1, RANKING_CLAIMS, TABLE_COLUMNS
 
 SHORT = "duration: 1.2"
@@ -40,7 +41,8 @@ def test_writes_every_file(study):
     for name in TABLE1_CONTROLLERS:
         summary = json.loads((study / "runs" / name / "summary.json").read_text())
         assert summary["controller"] == name
-        assert len(summary["scenario_sha256"]) == 64
+        # The run store's key: this scenario's text, this controller and the code.
+        assert summary["run_key"] == run_key((study / "scenario.yaml").read_text(), name)
         assert (study / "runs" / name / "log.npz").is_file()
 
 

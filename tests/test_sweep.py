@@ -144,3 +144,31 @@ def test_cli_sweep_writes_the_table_and_reports_bad_fields(tmp_path, capsys):
     code = cli.main(["sweep", "--grid", "gains.pid.kpp=[1]", "--out", str(out)])
     err = capsys.readouterr().err
     assert code == 2 and "gains.pid has no field 'kpp'" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("option, text, field", [
+    ("--grid", "gains.switching.rho=[20,40", "--grid gains.switching.rho: cannot read '[20,40' as YAML"),
+    ("--grid", "gains.switching.rho=linspace(a, 2, 3)", "--grid gains.switching.rho: expected a number, got 'a'"),
+    ("--grid", "gains.switching.rho=linspace(1, 2, 2.5)", "expected a whole number, got 2.5"),
+    ("--grid", "gains.switching.rho=geomspace(1, 2)", "geomspace takes (start, stop, count)"),
+    ("--grid", "gains.switching.rho", "--grid: expected FIELD=VALUES"),
+    ("--random", "gains.switching.rho=choice([1, 2)", "sweep.random.gains.switching.rho: cannot read"),
+    ("--random", "gains.switching.rho=uniform(1, x)", "uniform takes 2 numbers"),
+])
+def test_malformed_grid_and_random_values_are_one_line_and_exit_2(tmp_path, capsys, option, text, field):
+    code = cli.main(["sweep", option, text, "--samples", "2", "--out", str(tmp_path / "t.csv"), "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and field in err and "Traceback" not in err and err.count("\n") == 1, err
+    assert not (tmp_path / "t.csv").exists()
+
+
+@pytest.mark.parametrize("spec, field", [
+    ("grid: {gains.switching.rho: [20, 40}\n", "not valid YAML at line 1"),
+    ("samples: 2.5\nrandom: {gains.switching.rho: uniform(1, 2)}\n", "sweep.samples: expected a whole number"),
+    ("duration: soon\n", "sweep.duration: expected a number"),
+])
+def test_a_malformed_spec_file_is_one_line_and_exit_2(tmp_path, capsys, spec, field):
+    (tmp_path / "spec.yaml").write_text(spec)
+    code = cli.main(["sweep", "--spec", str(tmp_path / "spec.yaml"), "--out", str(tmp_path / "t.csv")])
+    err = capsys.readouterr().err
+    assert code == 2 and field in err and err.count("\n") == 1, err

@@ -12,6 +12,7 @@ import importlib
 import sys
 import traceback
 
+from ftismc_drake.util.formatting import first_line
 from ftismc_drake.util.validation import ConfigError
 
 # Each module defines add_arguments(parser) and main(args) -> int.
@@ -22,10 +23,6 @@ COMMANDS = {
     "sweep": "run a grid or random sweep over scenario fields",
     "plot": "redraw the standard figures from a saved log.npz",
 }
-
-
-class UsageError(Exception):
-    """Bad input from the user: printed as one line, exit status 2."""
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -51,11 +48,10 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         return int(args._main(args) or 0)
-    except (ConfigError, UsageError, FileNotFoundError, ValueError, RuntimeError) as err:
+    except (ConfigError, FileNotFoundError, ValueError, RuntimeError) as err:
         if getattr(args, "debug", False):
             traceback.print_exc()
-        message = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        print(f"ftismc: error: {message}", file=sys.stderr)
+        print(f"ftismc: error: {first_line(err)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("ftismc: interrupted", file=sys.stderr)

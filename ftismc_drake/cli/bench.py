@@ -8,14 +8,11 @@ import argparse
 from ftismc_drake.studies.bench import BENCH_CONTROLLERS, run_bench, table
 from ftismc_drake.systems.controllers.base import MODES
 from ftismc_drake.runs.io import write_json
-from ftismc_drake.cli.common import check_controller, scenario_from_args
+from ftismc_drake.cli.common import add_scenario_arguments, check_controller, scenario_from_args
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scenario", default=None,
-                        help="scenario YAML (default: the paper's, ftismc_drake/scenarios/paper.yaml)")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="YAML",
-                        help="YAML overriding scenario fields, e.g. --set 'control: {rate_hz: 500.0}'")
+    add_scenario_arguments(parser, mode=False)
     parser.add_argument("--controllers", default=",".join(BENCH_CONTROLLERS),
                         help="comma-separated controllers (default: Table 1's, bsp, ftismc_singular_bsp)")
     parser.add_argument("--modes", default=",".join(MODES), help="comma-separated: continuous,discrete")

@@ -6,8 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-import numpy as np
-
+from ftismc_drake.runs.log import RunLog
 from ftismc_drake.studies.plotting import save_run_figures
 
 
@@ -16,20 +15,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default=None, help="folder for the PNGs (default: DIR)")
 
 
-def load_logs(path: Path) -> dict[str, np.ndarray]:
-    with np.load(path) as data:
-        return {key: data[key] for key in data.files}
-
-
 def main(args: argparse.Namespace) -> int:
     folder = Path(args.dir)
     log = folder / "log.npz"
     if not log.is_file():
         raise FileNotFoundError(f"no log.npz in {folder} (write one with `ftismc run --out {folder}`)")
-    logs = load_logs(log)
-    missing = {"t", "x", "x_r", "x_d", "f_e", "u", "tau"} - set(logs)
-    if missing:
-        raise ValueError(f"{log} lacks the signals {', '.join(sorted(missing))}")
+    logs = RunLog.load(log)
     title = ""
     summary = folder / "summary.json"
     if summary.is_file():

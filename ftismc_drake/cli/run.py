@@ -6,8 +6,10 @@ import argparse
 import sys
 from pathlib import Path
 
+from ftismc_drake.runs import store
+from ftismc_drake.runs.io import write_json
 from ftismc_drake.runs.simulate import simulate
-from ftismc_drake.runs.io import write_json, write_npz, write_summary
+from ftismc_drake.station.scenario import dump_scenario
 from ftismc_drake.studies.plotting import save_run_figures
 from ftismc_drake.cli.common import add_scenario_arguments, check_controller, scenario_from_args
 
@@ -16,7 +18,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_scenario_arguments(parser)
     parser.add_argument("--controller", required=True, help="controller name, e.g. ftismc_bsp")
     parser.add_argument("--duration", type=float, default=None, help="simulated time, s")
-    parser.add_argument("--out", default=None, help="output folder (default: results/<controller>)")
+    parser.add_argument("--out", default=None,
+                        help="output folder (default: results/<scenario name>/<controller>)")
     parser.add_argument("--animate", default=None, metavar="FILE.html",
                         help="also record the run with Meshcat into a standalone HTML page")
 
@@ -24,7 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     name = check_controller(args.controller)
     scenario = scenario_from_args(args)
-    out = Path(args.out or Path("results") / name)
+    out = Path(args.out or Path("results") / scenario.name / name)
     recorder = None
     if args.animate:
         from ftismc_drake.studies.animation import MeshcatRecorder
@@ -33,11 +36,10 @@ def main(args: argparse.Namespace) -> int:
     result = simulate(scenario, name, before_build=recorder.add if recorder else None)
     if recorder:
         recorder.write_html(args.animate, scenario, result.logs)
-    write_npz(out / "log.npz", result.logs)
     save_run_figures(result.logs, out, title=f"{name} on {scenario.name}")
-    # summary.json last: its presence marks a complete output folder. A rerun with the same
-    # results leaves it byte-identical; this run's own wall time goes to timing.json.
-    write_summary(out / "summary.json", result.summary)
+    # The folder is a run of the store: summary.json last marks it complete. A rerun with the
+    # same results leaves it byte-identical; this run's own wall time goes to timing.json.
+    store.save(out, result.logs, result.summary, store.run_key(dump_scenario(scenario), name))
     write_json(out / "timing.json", {"wall_s": result.summary["wall_s"]})
     s = result.summary
     if s["status"] != "ok":

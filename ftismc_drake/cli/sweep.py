@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from ftismc_drake.cli.common import add_scenario_arguments
 from ftismc_drake.runs.sweep import BACKENDS, SweepSpec, grid_values, load_spec, parse_assignment, plan, run_sweep
 
 
@@ -13,9 +14,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--spec", default=None, metavar="SWEEP.yaml",
                         help="sweep YAML (scenario, controllers, duration, set, grid, random, samples, seed); "
                              "the options below add to it or replace its entries")
-    parser.add_argument("--scenario", default=None, help="base scenario YAML (default: the spec's, else paper.yaml)")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="YAML",
-                        help="YAML overriding base scenario fields, e.g. --set 'control: {mode: continuous}'")
+    add_scenario_arguments(parser, mode=False, scenario_help="base scenario YAML (default: the spec's, else paper.yaml)")
     parser.add_argument("--controller", dest="controllers", nargs="+", action="extend", default=None,
                         metavar="NAME", help="controllers to run (replaces the spec's)")
     parser.add_argument("--duration", type=float, default=None, help="simulated time of each run, s")

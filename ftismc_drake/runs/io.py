@@ -12,13 +12,32 @@ from pathlib import Path
 import numpy as np
 
 
+def current_umask() -> int:
+    """The process's umask, read without changing it where Linux allows (/proc), since setting
+    it to read it would briefly loosen it for every other thread."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except OSError:
+        pass
+    mask = os.umask(0o077)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
-    """Writes `data` to a temporary file beside `path`, fsyncs it, then renames it over `path`."""
+    """Writes `data` to a temporary file beside `path`, fsyncs it, then renames it over `path`.
+
+    The file gets the mode `open` would give it (0666 less the umask); mkstemp's own 0600 would
+    hide every result from the rest of a group.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
+            os.fchmod(f.fileno(), 0o666 & ~current_umask())
             f.write(data)
             f.flush()
             os.fsync(f.fileno())

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
+from ftismc_drake.runs.log import RunLog
 from ftismc_drake.runs.metrics import saturated_fraction, tracking_summary
 from ftismc_drake.runs.uncertainty import lumped_uncertainty
 from ftismc_drake.station import preflight
@@ -25,11 +26,11 @@ from ftismc_drake.systems.monitor import RUN_FAILURES, describe
 class SimulationResult:
     """Logs and scores of one run.
 
-    logs: arrays keyed t, q, v, vdot, x, x_r, xdot_r, xddot_r, x_d, f_e, u, tau [, sigma, u0]; signals are (dim x samples).
+    logs: the logged signals (`RunLog`).
     summary: the JSON-ready scores (see `summarize`).
     """
 
-    logs: dict[str, np.ndarray]
+    logs: RunLog
     summary: dict
 
 
@@ -38,7 +39,7 @@ def initial_state(scenario: Scenario, n: int) -> np.ndarray:
     return np.concatenate([np.asarray(scenario.arm.q0, dtype=float), v0])
 
 
-def collect_logs(built: BuiltDiagram, context) -> dict[str, np.ndarray]:
+def collect_logs(built: BuiltDiagram, context) -> RunLog:
     """Splits the stacked log into its signals and adds the true task position x computed from the
     simulated arm."""
     d = built.task.dim
@@ -54,7 +55,7 @@ def collect_logs(built: BuiltDiagram, context) -> dict[str, np.ndarray]:
     logs["x_r"], logs["x_d"] = ref[:d], des[:d]
     logs["xdot_r"], logs["xddot_r"] = ref[d : 2 * d], ref[2 * d :]
     logs["x"] = np.column_stack([built.kinematics.position(q) for q in logs["q"].T]) if logs["q"].size else np.zeros((d, 0))
-    return logs
+    return RunLog.from_signals(logs)
 
 
 def simulate(
@@ -101,19 +102,17 @@ def simulate(
     return SimulationResult(logs, summary)
 
 
-def finite_prefix(logs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+def finite_prefix(logs: RunLog) -> RunLog:
     """The logged samples before the first one in which any signal is NaN or Inf (a failed run
     is scored over these)."""
-    t = logs["t"]
-    good = np.ones(t.size, dtype=bool)
+    good = np.ones(logs.t.size, dtype=bool)
     for key, value in logs.items():
-        if key != "t" and value.ndim == 2 and value.shape[1] == t.size:
+        if key != "t":
             good &= np.all(np.isfinite(value), axis=0)
-    end = int(np.argmin(good)) if not np.all(good) else t.size
-    return {key: (value[..., :end] if value.shape[-1] == t.size else value) for key, value in logs.items()}
+    return logs.first(int(np.argmin(good)) if not np.all(good) else logs.t.size)
 
 
-def torque_saturation(scenario: Scenario, logs: dict[str, np.ndarray]) -> dict:
+def torque_saturation(scenario: Scenario, logs: RunLog) -> dict:
     """Whether and how long each joint's commanded torque exceeded arm.torque_limit."""
     limit = scenario.arm.torque_limit
     if not limit:
@@ -123,7 +122,7 @@ def torque_saturation(scenario: Scenario, logs: dict[str, np.ndarray]) -> dict:
             "saturated_fraction": fraction, "torque_saturated": any(f > 0 for f in fraction)}
 
 
-def assumption1(scenario: Scenario, built: BuiltDiagram, logs: dict[str, np.ndarray]) -> dict:
+def assumption1(scenario: Scenario, built: BuiltDiagram, logs: RunLog) -> dict:
     """max_t |Psi_i(t)| along the run against rho (Assumption 1, eq 6)."""
     _, psi = lumped_uncertainty(built, logs)
     peak = [float(v) for v in np.max(np.abs(psi), axis=1)] if psi.size else []
@@ -131,7 +130,7 @@ def assumption1(scenario: Scenario, built: BuiltDiagram, logs: dict[str, np.ndar
     return {"max_abs_psi": peak, "rho": rho, "assumption1_holds": bool(peak and max(peak) <= rho)}
 
 
-def summarize(scenario: Scenario, controller: str, logs: dict[str, np.ndarray], duration: float) -> dict:
+def summarize(scenario: Scenario, controller: str, logs: RunLog, duration: float) -> dict:
     e = logs["x"] - logs["x_r"]
     h = scenario.human
     pushes = any(a != 0.0 for a in h.amplitudes)

@@ -21,8 +21,8 @@ fields are uniform(a, b), loguniform(a, b), normal(mean, std), integers(a, b) (b
 included) or choice(v1, v2, ...). Draws come from numpy's default_rng(seed) in sample order, so a
 sweep extended to more samples repeats the first ones exactly.
 
-Every run is one row: its run_id (a hash of the controller, the complete scenario it ran and
-the package code, so a row is never mistaken for another run), the controller, the varied fields, the sample
+Every run is one row: its run_id (the run store's key, `store.run_key`: a hash of the controller,
+the complete scenario it ran and the package code, so a row is never mistaken for another run), the controller, the varied fields, the sample
 index, and the run's summary flattened (lists as name[i], nested maps as a.b). Rows are made in
 the workers as formatted text, so the table does not depend on which backend or process made
 them. The table is resumable: each finished row is appended (and fsynced) to a journal beside
@@ -48,9 +48,10 @@ from typing import Any, Callable, Iterable, Sequence
 import numpy as np
 
 from ftismc_drake.runs.io import VOLATILE_SUMMARY_KEYS, atomic_write_text
-from ftismc_drake.runs.provenance import run_digest
+from ftismc_drake.runs.store import run_key, simulate_text
 from ftismc_drake.station.scenario import Scenario, apply_overrides, dump_scenario, load_scenario
-from ftismc_drake.util.validation import ConfigError, load_typed_yaml
+from ftismc_drake.util.formatting import csv_cell, first_line
+from ftismc_drake.util.validation import ConfigError, yaml_problem
 
 BACKENDS = ("local", "dask")
 KEY_COLUMNS = ("run_id", "controller", "status")
@@ -109,7 +110,10 @@ def load_spec(path: str | Path) -> SweepSpec:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"sweep spec not found: {path}")
-    data = yaml_load(filename=str(path)) or {}
+    try:
+        data = yaml_load(filename=str(path)) or {}
+    except Exception as err:  # noqa: BLE001 - Drake's loader raises YAML's own errors too
+        raise ConfigError(str(path), f"not valid YAML{yaml_problem(err)}") from None
     if not isinstance(data, dict):
         raise ConfigError("sweep", f"{path} must hold a map of {sorted(SPEC_KEYS)}")
     unknown = set(data) - SPEC_KEYS
@@ -123,7 +127,7 @@ def load_spec(path: str | Path) -> SweepSpec:
     if "controllers" in data:
         spec.controllers = _str_list("sweep.controllers", data["controllers"])
     if data.get("duration") is not None:
-        spec.duration = float(data["duration"])
+        spec.duration = _number("sweep.duration", data["duration"], float)
     spec.overrides = _str_list("sweep.set", data.get("set", []))
     for key in ("grid", "random"):
         value = data.get(key) or {}
@@ -132,9 +136,17 @@ def load_spec(path: str | Path) -> SweepSpec:
         setattr(spec, key, {str(k): v for k, v in value.items()})
     spec.grid = {k: grid_values(f"sweep.grid.{k}", v) for k, v in spec.grid.items()}
     spec.random = {k: str(v) for k, v in spec.random.items()}
-    spec.samples = int(data.get("samples", spec.samples))
-    spec.seed = int(data.get("seed", spec.seed))
+    spec.samples = _number("sweep.samples", data.get("samples", spec.samples), int)
+    spec.seed = _number("sweep.seed", data.get("seed", spec.seed), int)
     return spec
+
+
+def _number(name: str, value, kind: type):
+    """`value` as a float (kind float: any number) or an int (kind int: a whole number)."""
+    whole = isinstance(value, int) or (isinstance(value, float) and value.is_integer())
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or (kind is int and not whole):
+        raise ConfigError(name, f"expected {'a whole number' if kind is int else 'a number'}, got {value!r}")
+    return kind(value)
 
 
 def _str_list(name: str, value) -> list[str]:
@@ -161,7 +173,8 @@ def grid_values(name: str, value) -> list:
             args = _call_args(name, call.group(2))
             if len(args) != 3:
                 raise ConfigError(name, f"{call.group(1)} takes (start, stop, count), got {value!r}")
-            lo, hi, count = float(args[0]), float(args[1]), int(args[2])
+            lo, hi = (_number(name, v, float) for v in args[:2])
+            count = _number(name, args[2], int)
             if count < 1 or (call.group(1) == "geomspace" and (lo <= 0 or hi <= 0)):
                 raise ConfigError(name, f"{value!r} needs count >= 1 (and positive ends for geomspace)")
             space = np.linspace if call.group(1) == "linspace" else np.geomspace
@@ -177,8 +190,8 @@ def _yaml_value(name: str, text: str):
 
     try:
         return yaml_load(data=f"value: {text}")["value"]
-    except RuntimeError as err:
-        raise ConfigError(name, f"cannot read {text!r} as YAML: {err}") from None
+    except Exception as err:  # noqa: BLE001 - Drake's loader raises YAML's own errors too
+        raise ConfigError(name, f"cannot read {text!r} as YAML{yaml_problem(err, where=False)}") from None
 
 
 def _call_args(name: str, text: str) -> list:
@@ -292,13 +305,7 @@ def apply_params(scenario: Scenario, params: Iterable[tuple[str, Any]]) -> Scena
 
 
 def base_scenario(spec: SweepSpec) -> Scenario:
-    scenario = load_scenario(spec.scenario)
-    for text in spec.overrides:
-        scenario = apply_overrides(scenario, text)
-    if spec.duration is not None:
-        scenario.duration = float(spec.duration)
-    scenario.validate()
-    return scenario
+    return load_scenario(spec.scenario, spec.overrides, duration=spec.duration)
 
 
 def plan(spec: SweepSpec) -> list[SweepPoint]:
@@ -333,7 +340,7 @@ def plan(spec: SweepSpec) -> list[SweepPoint]:
                 # Record each value as the scenario holds it (typed), not as it was written.
                 params = tuple((path, field_value(scenario, path)) for path, _ in params)
                 text = dump_scenario(scenario)
-                run_id = run_digest(controller, text)[:16]
+                run_id = run_key(text, controller)[:16]
                 if run_id in seen:
                     continue  # the same run twice (e.g. a repeated grid value) is run once
                 seen.add(run_id)
@@ -359,21 +366,17 @@ def run_point(point: SweepPoint) -> dict[str, str]:
     recorded in the row as status "error" with its message, so one bad point does not end a
     long sweep; an interrupt still stops it.
     """
-    from ftismc_drake.runs.simulate import simulate
-
     row = {"run_id": point.run_id, "controller": point.controller}
-    row.update({path: format_cell(value) for path, value in point.params})
+    row.update({path: csv_cell(value) for path, value in point.params})
     if point.sample is not None:
         row[SAMPLE_COLUMN] = str(point.sample)
     try:
-        scenario = load_typed_yaml(Scenario, data=point.scenario_yaml, source=f"sweep run {point.run_id}")
-        summary = simulate(scenario, point.controller).summary
+        summary = simulate_text(point.scenario_yaml, point.controller, source=f"sweep run {point.run_id}").summary
     except Exception as err:  # noqa: BLE001 - the row says what went wrong
-        message = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        row.update(status=STATUS_ERROR, error=f"{type(err).__name__}: {message}")
+        row.update(status=STATUS_ERROR, error=f"{type(err).__name__}: {first_line(err)}")
         return row
     summary = {k: v for k, v in summary.items() if k != "controller"}
-    row.update({k: format_cell(v) for k, v in flatten(summary).items()})
+    row.update({k: csv_cell(v) for k, v in flatten(summary).items()})
     return row
 
 
@@ -393,22 +396,6 @@ def flatten(obj: dict, prefix: str = "") -> dict[str, Any]:
         else:
             out[name] = value
     return out
-
-
-def format_cell(value) -> str:
-    """Text that reads back to the same value: repr for floats (shortest round trip), empty for
-    None, JSON for lists."""
-    if value is None:
-        return ""
-    if isinstance(value, (bool, np.bool_)):
-        return "true" if value else "false"
-    if isinstance(value, (float, np.floating)):
-        return repr(float(value))
-    if isinstance(value, (int, np.integer)):
-        return str(int(value))
-    if isinstance(value, (list, tuple)):
-        return json.dumps(value)
-    return str(value)
 
 
 # ----------------------------------------------------------------------------- the table

@@ -11,11 +11,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from ftismc_drake.runs.log import RunLog
 from ftismc_drake.station.diagram import BuiltDiagram
 from ftismc_drake.systems.task_space import TaskKinematics
 
 
-def lumped_uncertainty(built: BuiltDiagram, logs: dict[str, np.ndarray], stride: int = 1) -> tuple[np.ndarray, np.ndarray]:
+def lumped_uncertainty(built: BuiltDiagram, logs: RunLog, stride: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """(t, Psi) at every `stride`-th logged sample; Psi is (d x samples), m/s^2.
 
     Needs logs q, v, vdot and u (as `builder.collect_logs` returns them).

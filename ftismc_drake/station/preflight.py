@@ -17,6 +17,7 @@ and when q0 itself is singular. Choices are explained in docs/robustness.md.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from functools import partial
 
 import numpy as np
 from pydrake.multibody.tree import RevoluteJoint
@@ -25,7 +26,10 @@ from ftismc_drake.systems.human_force import push_profile
 from ftismc_drake.station.scenario import Scenario
 from ftismc_drake.systems.task_space import TaskKinematics, smallest_singular_value
 from ftismc_drake.systems.trajectory import DesiredTrajectory
+from ftismc_drake.util.formatting import vector_text
 from ftismc_drake.util.validation import ConfigError
+
+_point = partial(vector_text, spec=".3f", brackets="()")
 
 # Points closer than this (m) to their inverse-kinematics solution count as reached.
 IK_TOLERANCE = 1e-6
@@ -186,10 +190,6 @@ def solve_ik(kin: TaskKinematics, target: np.ndarray, q: np.ndarray, lower: np.n
     return q, residual
 
 
-def _fmt(v) -> str:
-    return "(" + ", ".join(f"{float(c):.3f}" for c in v) + ")"
-
-
 class _PathChecker:
     """Checks one reference point after another, carrying the inverse-kinematics solution along."""
 
@@ -207,7 +207,7 @@ class _PathChecker:
         """(what is wrong with reaching x or None, IK solution, sigma_min there)."""
         s = self.safety
         distance = float(np.linalg.norm(x - self.base))
-        where = f"reach {self.reach:.3f} m from the first joint at {_fmt(self.base)} m; the point is {distance:.3f} m from it"
+        where = f"reach {self.reach:.3f} m from the first joint at {_point(self.base)} m; the point is {distance:.3f} m from it"
         if distance > self.reach:
             return f"is outside the reachable workspace ({where})", q_start, 0.0
         if distance > self.reach - s.workspace_margin:
@@ -215,11 +215,11 @@ class _PathChecker:
         q, residual = solve_ik(self.kin, x, q_start, self.lower, self.upper)
         if residual > IK_TOLERANCE:
             return (f"cannot be reached from arm.q0 by moving along the path (inverse kinematics stops "
-                    f"{residual:.3g} m short at q = {_fmt(q)} rad; the path may pass a singular configuration)"), q, 0.0
+                    f"{residual:.3g} m short at q = {_point(q)} rad; the path may pass a singular configuration)"), q, 0.0
         sigma = smallest_singular_value(self.kin.jacobian(q))
         if sigma < s.singularity_margin:
             return (f"is near a singular configuration: the smallest singular value of the task Jacobian "
-                    f"at q = {_fmt(q)} rad is {sigma:.4g} m/rad < safety.singularity_margin = {s.singularity_margin:g}"), q, sigma
+                    f"at q = {_point(q)} rad is {sigma:.4g} m/rad < safety.singularity_margin = {s.singularity_margin:g}"), q, sigma
         return None, q, sigma
 
     def advance(self, x: np.ndarray, t: float) -> str | None:
@@ -242,7 +242,7 @@ def check(scenario: Scenario, kin: TaskKinematics, duration: float | None = None
     if sigma0 < s.singularity_margin:
         raise ConfigError(
             "arm.q0",
-            f"the initial configuration {_fmt(q0)} rad is singular or nearly so: the smallest singular value "
+            f"the initial configuration {_point(q0)} rad is singular or nearly so: the smallest singular value "
             f"of the task Jacobian is {sigma0:.3g} m/rad < safety.singularity_margin = {s.singularity_margin:g}",
         )
     duration = scenario.duration if duration is None else float(duration)
@@ -262,8 +262,8 @@ def check(scenario: Scenario, kin: TaskKinematics, duration: float | None = None
             end_problem, _, _ = checker.problem(x_r[:, 0], checker.q)
             if end_problem or w == 1.0:
                 raise _blame(scenario, checker, x_d[:, 0], xi[:, 0], 0.0, end_problem or problem)
-            raise ConfigError("arm.q0", f"the way from the initial position x(0) = {_fmt(x0)} m to the start of "
-                              f"the path x_r(0) = {_fmt(x_r[:, 0])} m passes {_fmt(point)} m, which {problem}")
+            raise ConfigError("arm.q0", f"the way from the initial position x(0) = {_point(x0)} m to the start of "
+                              f"the path x_r(0) = {_point(x_r[:, 0])} m passes {_point(point)} m, which {problem}")
     for k, t in enumerate(times):
         problem = checker.advance(x_r[:, k], float(t))
         if problem:
@@ -287,13 +287,13 @@ def _blame(scenario: Scenario, checker: _PathChecker, x_d: np.ndarray, xi: np.nd
     if desired_problem is None and np.any(xi != 0.0):
         return ConfigError(
             "human.amplitudes",
-            f"reference point x_r = {_fmt(x_r)} m at t = {t:.2f} s (desired {_fmt(x_d)} m plus admittance "
-            f"offset {_fmt(xi)} m of the push) {problem}",
+            f"reference point x_r = {_point(x_r)} m at t = {t:.2f} s (desired {_point(x_d)} m plus admittance "
+            f"offset {_point(xi)} m of the push) {problem}",
         )
     center = np.asarray(scenario.trajectory.center, dtype=float)
     center_problem, _, _ = checker.problem(center, checker.q)
     field = "trajectory.center" if center_problem else "trajectory.radius"
-    return ConfigError(field, f"path point x_d = {_fmt(x_d)} m at t = {t:.2f} s {problem}")
+    return ConfigError(field, f"path point x_d = {_point(x_d)} m at t = {t:.2f} s {problem}")
 
 
 def check_scenario(scenario: Scenario, duration: float | None = None) -> PreflightReport:

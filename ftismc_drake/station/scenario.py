@@ -4,10 +4,9 @@ Loaded with `pydrake.common.yaml.yaml_load_typed`, so unknown keys and wrong typ
 `Scenario.validate()` checks every range before anything is built.
 """
 
-
-import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Sequence
 
 from pydrake.common.yaml import yaml_dump_typed
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
@@ -289,8 +288,10 @@ class Scenario:
         self.gains.validate("gains")
 
 
-def load_scenario(path: str | Path | None = None, *, overrides: str | None = None) -> Scenario:
-    """Loads a scenario YAML (default: the paper's), then applies optional YAML overrides."""
+def load_scenario(path: str | Path | None = None, overrides: str | Sequence[str] = (), *,
+                  duration: float | None = None, source: str = "--set") -> Scenario:
+    """Loads a scenario YAML (default: the paper's; a bare name is looked up among the shipped
+    ones), applies YAML `overrides` in order and an optional `duration` (s), and validates it."""
     path = Path(path) if path is not None else SCENARIOS_DIR / "paper.yaml"
     if not path.is_file() and (SCENARIOS_DIR / path.name).is_file() and not path.parent.name:
         path = SCENARIOS_DIR / path.name
@@ -298,8 +299,11 @@ def load_scenario(path: str | Path | None = None, *, overrides: str | None = Non
         shipped = ", ".join(sorted(p.name for p in SCENARIOS_DIR.glob("*.yaml")))
         raise FileNotFoundError(f"scenario file not found: {path} (shipped scenarios: {shipped})")
     scenario = load_typed_yaml(Scenario, filename=str(path), source=str(path))
-    if overrides:
-        scenario = apply_overrides(scenario, overrides)
+    for text in [overrides] if isinstance(overrides, str) else overrides:
+        scenario = apply_overrides(scenario, text, source)
+    if duration is not None:
+        scenario.duration = float(duration)
+    scenario.validate()
     return scenario
 
 
@@ -310,8 +314,3 @@ def apply_overrides(scenario: Scenario, text: str, source: str = "--set") -> Sce
 
 def dump_scenario(scenario: Scenario) -> str:
     return yaml_dump_typed(scenario)
-
-
-def replace(scenario: Scenario, **changes) -> Scenario:
-    """A copy of `scenario` with top-level fields changed."""
-    return dataclasses.replace(scenario, **changes)

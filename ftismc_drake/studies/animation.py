@@ -36,6 +36,7 @@ from pydrake.perception import PointCloud
 from pydrake.systems.framework import DiagramBuilder
 
 from ftismc_drake.arms.plant import make_model_plant
+from ftismc_drake.runs.log import RunLog
 from ftismc_drake.station.diagram import task_selection
 from ftismc_drake.runs.io import atomic_write_text
 from ftismc_drake.station.scenario import Scenario
@@ -81,7 +82,7 @@ class MeshcatRecorder:
         # Transforms go only into the recording: nothing is streamed while simulating.
         self.visualizer.StartRecording(set_transforms_while_recording=False)
 
-    def write_html(self, path: str | Path, scenario: Scenario, logs: dict[str, np.ndarray]) -> Path:
+    def write_html(self, path: str | Path, scenario: Scenario, logs: RunLog) -> Path:
         """Adds the overlays to the recording, publishes it, and writes the page atomically."""
         if self.visualizer is None:
             raise RuntimeError("MeshcatRecorder.add was never called: pass it as before_build")
@@ -112,7 +113,7 @@ class Overlays:
     config: AnimationConfig
 
     @classmethod
-    def from_logs(cls, scenario: Scenario, logs: dict[str, np.ndarray], animation: MeshcatAnimation,
+    def from_logs(cls, scenario: Scenario, logs: RunLog, animation: MeshcatAnimation,
                   config: AnimationConfig) -> "Overlays":
         # The simulated arm's own kinematics (no model mismatch), as the visualizer shows it.
         plant = make_model_plant(scenario.arm.model)

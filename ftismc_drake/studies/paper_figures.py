@@ -17,6 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ftismc_drake.runs.io import save_figure  # noqa: E402
+from ftismc_drake.runs.log import RunLog  # noqa: E402
 
 # Paper's labels for the legend, in Table 1's order.
 LABELS = {
@@ -29,12 +30,12 @@ def _label(name: str) -> str:
     return LABELS.get(name, name)
 
 
-def _any(logs: dict[str, dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+def _any(logs: dict[str, RunLog]) -> RunLog:
     """The signals every run shares (x_d, x_r, f_e are open loop in time), from one run."""
     return next(iter(logs.values()))
 
 
-def reference_figure(run: dict[str, np.ndarray]):
+def reference_figure(run: RunLog):
     """Fig 4: x_d and x_r in the task plane and per axis against time."""
     t, xd, xr = run["t"], run["x_d"], run["x_r"]
     fig = plt.figure(figsize=(12, 4.5))
@@ -60,7 +61,7 @@ def reference_figure(run: dict[str, np.ndarray]):
     return fig
 
 
-def human_force_figure(run: dict[str, np.ndarray]):
+def human_force_figure(run: RunLog):
     """Fig 5: the human force f_e per task axis (eq 36)."""
     fig, ax = plt.subplots(figsize=(7, 3.5))
     for i in range(run["f_e"].shape[0]):
@@ -74,7 +75,7 @@ def human_force_figure(run: dict[str, np.ndarray]):
     return fig
 
 
-def trajectories_figure(logs: dict[str, dict[str, np.ndarray]]):
+def trajectories_figure(logs: dict[str, RunLog]):
     """Fig 6: each controller's task trajectory beside the reference, in the plane and per axis."""
     ref = _any(logs)
     fig = plt.figure(figsize=(14, 5))
@@ -115,7 +116,7 @@ def block_reduce(t: np.ndarray, y: np.ndarray, width: float, how: str) -> tuple[
     return t[:m].reshape(-1, n).mean(axis=1), values
 
 
-def error_figure(logs: dict[str, dict[str, np.ndarray]], axis: int, envelope: float = 0.05,
+def error_figure(logs: dict[str, RunLog], axis: int, envelope: float = 0.05,
                  zoom: float = 0.5):
     """Figs 7-8: |x_i - x_ri| of each controller on a log scale: the whole run as the envelope
     (max over `envelope`-second blocks; the 1 kHz sign function makes the raw error chatter),
@@ -140,7 +141,7 @@ def error_figure(logs: dict[str, dict[str, np.ndarray]], axis: int, envelope: fl
     return fig
 
 
-def input_figure(logs: dict[str, dict[str, np.ndarray]], joint: int, average: float = 0.05):
+def input_figure(logs: dict[str, RunLog], joint: int, average: float = 0.05):
     """Figs 9-10: joint torque tau_i, one panel per controller (their scales differ by orders
     of magnitude): every sample in a light line, the mean over `average`-second blocks on top.
     The y range is the 0.5-99.5 percentile band, so the first-instant peak (given in the
@@ -174,7 +175,7 @@ def input_figure(logs: dict[str, dict[str, np.ndarray]], joint: int, average: fl
     return fig
 
 
-def save_paper_figures(logs: dict[str, dict[str, np.ndarray]], out_dir: str | Path) -> list[Path]:
+def save_paper_figures(logs: dict[str, RunLog], out_dir: str | Path) -> list[Path]:
     """Writes fig04 ... fig10 PNGs for the runs in `logs` (controller -> logs); returns paths."""
     out = Path(out_dir)
     run = _any(logs)

@@ -11,6 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ftismc_drake.runs.io import save_figure  # noqa: E402
+from ftismc_drake.runs.log import RunLog  # noqa: E402
 
 # Above this many samples a plotted line is drawn as its min/max envelope (`envelope`).
 MAX_PLOTTED_POINTS = 4000
@@ -40,7 +41,7 @@ def _line(ax, t, y, *args, log: bool = False, **kwargs):
     ax.semilogy(*envelope(t, y), *args, **kwargs) if log else ax.plot(*envelope(t, y), *args, **kwargs)
 
 
-def tracking_figure(logs: dict[str, np.ndarray], title: str = ""):
+def tracking_figure(logs: RunLog, title: str = ""):
     """x, x_r and x_d per task axis (top row), and the tracking error |x - x_r| (bottom, log)."""
     t = logs["t"]
     d = logs["x"].shape[0]
@@ -65,7 +66,7 @@ def tracking_figure(logs: dict[str, np.ndarray], title: str = ""):
     return fig
 
 
-def inputs_figure(logs: dict[str, np.ndarray], title: str = ""):
+def inputs_figure(logs: RunLog, title: str = ""):
     """The task force u per task axis (eq 5's input; u0 dashed when an ISMC layer logs it) and
     the joint torques tau the arm receives."""
     t = logs["t"]
@@ -82,7 +83,7 @@ def inputs_figure(logs: dict[str, np.ndarray], title: str = ""):
     return _finish_stacked(fig, axes, title, ncol=2)
 
 
-def human_figure(logs: dict[str, np.ndarray], title: str = ""):
+def human_figure(logs: RunLog, title: str = ""):
     """The human push f_e per task axis (eq 36) and the admittance's answer x_r - x_d (eq 10)."""
     t = logs["t"]
     fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
@@ -107,7 +108,7 @@ def _finish_stacked(fig, axes, title: str, ncol: int = 1):
     return fig
 
 
-def sliding_figure(logs: dict[str, np.ndarray], title: str = ""):
+def sliding_figure(logs: RunLog, title: str = ""):
     """|sigma_i|, the integral sliding variable per task axis (eq 14 / eq 25), on a log scale."""
     t = logs["t"]
     fig, ax = plt.subplots(figsize=(8, 3.8))
@@ -124,7 +125,7 @@ def sliding_figure(logs: dict[str, np.ndarray], title: str = ""):
     return fig
 
 
-def save_run_figures(logs: dict[str, np.ndarray], out_dir: str | Path, title: str = "") -> list[Path]:
+def save_run_figures(logs: RunLog, out_dir: str | Path, title: str = "") -> list[Path]:
     """Writes the standard figures of a run into out_dir: tracking.png, inputs.png,
     human_force.png and (for controllers with an ISMC layer) sliding.png; returns their paths."""
     out_dir = Path(out_dir)

@@ -1,10 +1,10 @@
 """The paper's Table 1 study: the six controllers on one scenario, scored beside the paper.
 
-`run_study` runs each controller of `TABLE1_CONTROLLERS` in its own process (`parallel.run_jobs`)
-and saves it as a complete folder `DIR/runs/<name>/` (log.npz, then summary.json, both written
-atomically). summary.json carries the SHA-256 of the scenario YAML (`scenario.dump_scenario`), so
-a rerun with the same scenario reuses every finished run and only simulates what is missing or
-stale; the tables and figures are then rebuilt from the saved runs. Nothing timing-dependent goes
+`run_study` runs each controller of `TABLE1_CONTROLLERS` in its own process and saves it in the
+run store (`runs.store`) as a complete folder `DIR/runs/<name>/` (log.npz, then summary.json
+with the run's key), so a rerun with the same scenario and code reuses every finished run and
+only simulates what is missing or stale; the tables and figures are then rebuilt from the saved
+runs. Nothing timing-dependent goes
 into table1.csv, so it is byte-identical on a rerun.
 
 The ranking the paper reads off Table 1 is checked pair by pair from the simulated numbers
@@ -13,9 +13,6 @@ The ranking the paper reads off Table 1 is checked pair by pair from the simulat
 
 from __future__ import annotations
 
-import csv
-import io
-import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,10 +21,10 @@ from typing import Callable, Sequence
 import numpy as np
 
 from ftismc_drake.systems.controllers import TABLE1_CONTROLLERS
-from ftismc_drake.runs.io import atomic_write_bytes, atomic_write_text, write_json, write_npz, write_summary
-from ftismc_drake.runs.parallel import run_jobs
-from ftismc_drake.runs.provenance import run_digest
+from ftismc_drake.runs.io import atomic_write_text, write_json
+from ftismc_drake.runs.store import Run, run_all
 from ftismc_drake.station.scenario import Scenario, dump_scenario
+from ftismc_drake.util.formatting import cell_text, csv_text
 from ftismc_drake.util.validation import ConfigError
 
 # Table 1 of the paper: RMSE of the tracking error per task axis (x1, x2), metres. The paper
@@ -61,60 +58,12 @@ TABLE_COLUMNS = (
 )
 
 
-def scenario_digest(scenario_yaml: str) -> str:
-    """SHA-256 of the scenario's YAML dump and of the package code: the identity a saved run
-    is checked against (provenance.run_digest)."""
-    return run_digest(scenario_yaml)
-
-
-def run_dir(out_dir: str | Path, controller: str) -> Path:
-    return Path(out_dir) / "runs" / controller
-
-
-def load_cached_summary(folder: str | Path, digest: str) -> dict | None:
-    """The saved summary of a complete run of this scenario, or None if missing or stale."""
-    folder = Path(folder)
-    summary_path, log_path = folder / "summary.json", folder / "log.npz"
-    if not (summary_path.is_file() and log_path.is_file()):
-        return None
-    try:
-        summary = json.loads(summary_path.read_text())
-    except (OSError, ValueError):
-        return None
-    return summary if summary.get("scenario_sha256") == digest else None
-
-
-def run_controller(scenario_yaml: str, controller: str, folder: str) -> dict:
-    """Simulates one controller and saves its folder; the job each worker process runs.
-
-    Takes the scenario as YAML text (pydrake configs do not pickle), so a worker's result
-    depends on exactly the text that was hashed.
-    """
-    from pydrake.common.yaml import yaml_load_typed
-
-    from ftismc_drake.runs.simulate import simulate
-
-    scenario = yaml_load_typed(schema=Scenario, data=scenario_yaml)
-    digest = scenario_digest(scenario_yaml)
-    summary_path = Path(folder) / "summary.json"
-    # Remove the old summary first: a log.npz of this run next to a summary of an earlier
-    # scenario would otherwise pass as complete if the run is interrupted in between. A summary
-    # of this same scenario (a --force rerun) is put back once the new log is in place, so that
-    # write_summary can keep the file byte-identical when the results are (docs/robustness.md).
-    previous = summary_path.read_bytes() if load_cached_summary(folder, digest) is not None else None
-    summary_path.unlink(missing_ok=True)
-    result = simulate(scenario, controller)
-    write_npz(Path(folder) / "log.npz", result.logs)
-    if previous:
-        atomic_write_bytes(summary_path, previous)
-    summary = dict(result.summary, scenario_sha256=digest)
-    write_summary(summary_path, summary)
-    return summary
-
-
-def load_logs(folder: str | Path) -> dict[str, np.ndarray]:
-    with np.load(Path(folder) / "log.npz") as data:
-        return {key: data[key] for key in data.files}
+def table1_runs(scenario_yaml: str, out_dir: str | Path, controllers: Sequence[str] = TABLE1_CONTROLLERS,
+                also: Sequence[str | Path] = ()) -> list[Run]:
+    """The store's runs of a Table 1 study: DIR/runs/<controller>/ for each controller (and a
+    current copy under any of the `also` study folders is reused)."""
+    return [Run(scenario_yaml, name, Path(out_dir) / "runs" / name, tuple(Path(a) / "runs" / name for a in also))
+            for name in controllers]
 
 
 # ---- Table 1 ------------------------------------------------------------------------------
@@ -142,26 +91,6 @@ def table_rows(summaries: dict[str, dict]) -> list[dict]:
             "status": s.get("status", "ok"),
         })
     return rows
-
-
-def _csv_cell(value) -> str:
-    if value is None:
-        return ""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return format(value, ".6e")
-    return str(value)
-
-
-def csv_text(columns: Sequence[str], rows: Sequence[dict]) -> str:
-    """Deterministic CSV: fixed column order, floats to 7 significant digits, None empty."""
-    buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(columns)
-    for row in rows:
-        writer.writerow([_csv_cell(row.get(c)) for c in columns])
-    return buffer.getvalue()
 
 
 def table_csv(rows: Sequence[dict]) -> str:
@@ -228,14 +157,6 @@ def ranking_csv(pairs: Sequence[dict]) -> str:
 # ---- markdown -----------------------------------------------------------------------------
 
 
-def _fmt(value, spec: str = ".3e") -> str:
-    if value is None:
-        return "-"
-    if isinstance(value, bool):
-        return "yes" if value else "**NO**"
-    return format(value, spec)
-
-
 def table_markdown(scenario: Scenario, rows: Sequence[dict], pairs: Sequence[dict]) -> str:
     """table1.md: Table 1 beside the paper's, Assumption 1, and the ranking verdicts."""
     band = scenario.metrics.settling_band
@@ -256,12 +177,12 @@ def table_markdown(scenario: Scenario, rows: Sequence[dict], pairs: Sequence[dic
     ]
     for r in rows:
         lines.append(
-            f"| {r['controller']} | {_fmt(r['rmse_x1'])} | {_fmt(r['paper_rmse_x1'])} "
-            f"| {_fmt(r['rmse_x2'])} | {_fmt(r['paper_rmse_x2'])} "
-            f"| {_fmt(r['rmse_after_1s_x1'])} | {_fmt(r['rmse_after_1s_x2'])} "
-            f"| {_fmt(r['settling_time'], '.3f')} | {_fmt(r['max_abs_tau'], '.1f')} "
-            f"| {_fmt(r['max_abs_psi'], '.1f')} | {_fmt(r['rho'], 'g')} "
-            f"| {_fmt(r['assumption1_holds'])} |"
+            f"| {r['controller']} | {cell_text(r['rmse_x1'])} | {cell_text(r['paper_rmse_x1'])} "
+            f"| {cell_text(r['rmse_x2'])} | {cell_text(r['paper_rmse_x2'])} "
+            f"| {cell_text(r['rmse_after_1s_x1'])} | {cell_text(r['rmse_after_1s_x2'])} "
+            f"| {cell_text(r['settling_time'], '.3f')} | {cell_text(r['max_abs_tau'], '.1f')} "
+            f"| {cell_text(r['max_abs_psi'], '.1f')} | {cell_text(r['rho'], 'g')} "
+            f"| {cell_text(r['assumption1_holds'])} |"
         )
     failed = [r["controller"] for r in rows if not r["assumption1_holds"]]
     lines += ["", "Assumption 1 (max |Psi_i| <= rho) " + (
@@ -284,7 +205,7 @@ def table_markdown(scenario: Scenario, rows: Sequence[dict], pairs: Sequence[dic
     for v in verdicts:
         paper = paper_by_key.get((v["claim"], v["metric"], v["axis"]))
         lines.append(
-            f"| {v['claim']} | {v['metric']} | x{v['axis']} | {_fmt(v['holds'])} "
+            f"| {v['claim']} | {v['metric']} | x{v['axis']} | {cell_text(v['holds'])} "
             f"| {'-' if paper is None else ('yes' if paper else 'no')} "
             f"| {'; '.join(v['failing']) or '-'} |"
         )
@@ -341,35 +262,32 @@ def run_study(
     say = progress or (lambda _msg: None)
     out = Path(out_dir)
     text = dump_scenario(scenario)
-    digest = scenario_digest(text)
     files = [atomic_write_text(out / "scenario.yaml", text)]
+    done, total = 0, 0
 
-    summaries: dict[str, dict] = {}
-    pending = []
-    for name in controllers:
-        cached = None if force else load_cached_summary(run_dir(out, name), digest)
-        if cached is not None:
-            summaries[name] = cached
-        else:
-            pending.append(name)
-    reused = [c for c in controllers if c in summaries]
-    for name in reused:
-        say(f"[reused] {name}: saved run matches scenario {digest[:12]}")
-    pending.sort(key=_cost)
-    if pending:
-        say(f"running {len(pending)} controller(s) on {scenario.duration:g} s of "
-            f"'{scenario.name}': {', '.join(pending)}")
-    done = [0]
+    def on_plan(todo: list[Run], reused: list[Run]) -> None:
+        nonlocal total
+        for run in reused:
+            say(f"[reused] {run.controller}: saved run matches scenario {run.key[:12]}")
+        if todo:
+            say(f"running {len(todo)} controller(s) on {scenario.duration:g} s of "
+                f"'{scenario.name}': {', '.join(r.controller for r in todo)}")
+        total = len(todo)
 
-    def on_done(i: int, summary: dict) -> None:
-        done[0] += 1
+    def on_done(run: Run, summary: dict) -> None:
+        nonlocal done
+        done += 1
         rmse = ", ".join(f"{v:.3e}" for v in summary["rmse"])
-        say(f"[{done[0]}/{len(pending)}] {pending[i]}: rmse [{rmse}] m, "
+        say(f"[{done}/{total}] {run.controller}: rmse [{rmse}] m, "
             f"run {summary.get('wall_s', float('nan')):.1f} s, elapsed {time.perf_counter() - start:.1f} s")
 
-    jobs = [(text, name, str(run_dir(out, name))) for name in pending]
-    for name, summary in zip(pending, run_jobs(run_controller, jobs, workers=workers, on_done=on_done)):
-        summaries[name] = summary
+    # The slowest runs (the layers') start first, so the pool finishes sooner.
+    runs = sorted(table1_runs(text, out, controllers), key=lambda r: _cost(r.controller))
+    saved = dict(zip((r.controller for r in runs),
+                     run_all(runs, workers=workers, force=force, on_plan=on_plan, on_done=on_done)))
+    summaries = {name: saved[name].summary for name in controllers}
+    pending = [r.controller for r in runs if not saved[r.controller].reused]
+    reused = [c for c in controllers if saved[c].reused]
 
     rows = table_rows(summaries)
     pairs = ranking(summaries)
@@ -379,7 +297,7 @@ def run_study(
     if figures:
         from ftismc_drake.studies.paper_figures import save_paper_figures
 
-        logs = {name: load_logs(run_dir(out, name)) for name in controllers}
+        logs = {name: saved[name].log() for name in controllers}
         files += save_paper_figures(logs, out / "figures")
     wall = time.perf_counter() - start
     # Timings live apart from the tables so that table1.csv is reproducible byte for byte.

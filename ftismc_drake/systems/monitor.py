@@ -40,6 +40,7 @@ import numpy as np
 from pydrake.systems.framework import Context, Diagram, EventStatus, LeafSystem
 
 from ftismc_drake.systems.task_space import TaskKinematics, smallest_singular_value
+from ftismc_drake.util.formatting import first_line, vector_text
 
 # Errors that AdvanceTo raises for a run that went wrong (rather than for a bug in the caller):
 # Drake's integrator and monitor failures (RuntimeError), and a law's own arithmetic on a
@@ -50,10 +51,6 @@ RUN_FAILURES = (RuntimeError, ArithmeticError, np.linalg.LinAlgError)
 
 class RunStopped(RuntimeError):
     """The monitor stopped the run; the message is its diagnostic."""
-
-
-def _fmt(v) -> str:
-    return "[" + ", ".join(f"{float(c):.4g}" for c in v) + "]"
 
 
 def nonfinite_states(system, root: Context) -> list[str]:
@@ -160,13 +157,13 @@ class RunMonitor(LeafSystem):
         tau = self._tau.Eval(context)
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(tau))):
             # describe() names the systems whose state is not finite.
-            self._stop(context, f"NaN or Inf in the arm's state or the commanded joint torque tau = {_fmt(tau)} N m")
+            self._stop(context, f"NaN or Inf in the arm's state or the commanded joint torque tau = {vector_text(tau)} N m")
         q = x[: self._nq]
         sigma = smallest_singular_value(self._kin.jacobian(q))
         if sigma < self._sigma_floor:
             self._stop(
                 context,
-                f"the arm's task Jacobian is near singular at q = {_fmt(q)} rad: smallest singular value "
+                f"the arm's task Jacobian is near singular at q = {vector_text(q)} rad: smallest singular value "
                 f"{sigma:.3g} m/rad < {self._limits.margin_name} = {self._sigma_floor:g}",
             )
         if self._limit is not None:
@@ -189,6 +186,6 @@ def describe(diagram: Diagram, root: Context, controller: str, err: BaseExceptio
         return f"t = {root.get_time():.6g} s, controller {controller}: NaN or Inf in the state of {', '.join(where)}"
     if isinstance(err, RunStopped):
         return str(err)
-    text = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+    text = first_line(err)
     kind = "integration failed" if isinstance(err, RuntimeError) else f"{type(err).__name__} in a system"
     return f"t = {root.get_time():.6g} s, controller {controller}: {kind}: {text}"

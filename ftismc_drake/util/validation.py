@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from typing import Iterable
 
+from ftismc_drake.util.formatting import first_line
+
 
 class ConfigError(ValueError):
     """A scenario or gain value is outside the range the method needs.
@@ -67,6 +69,14 @@ def require_length(field: str, value, length: int) -> None:
         raise ConfigError(field, f"must have {length} entries, got {len(value)}")
 
 
+def yaml_problem(err: BaseException, where: bool = True) -> str:
+    """" at line L, column C: <problem>" of a YAML parse error (its first line if it has no
+    problem; no place unless `where`)."""
+    mark = getattr(err, "problem_mark", None) if where else None
+    at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+    return f"{at}: {getattr(err, 'problem', None) or first_line(err)}"
+
+
 def load_typed_yaml(schema, *, filename=None, data: str | None = None, defaults=None, source: str = ""):
     """`yaml_load_typed` with every failure turned into one ConfigError that names the key.
 
@@ -84,15 +94,12 @@ def load_typed_yaml(schema, *, filename=None, data: str | None = None, defaults=
         try:
             raw = yaml_load(data=data, filename=filename)
         except Exception as parse_err:
-            mark = getattr(parse_err, "problem_mark", None)
-            at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-            problem = getattr(parse_err, "problem", None) or str(parse_err).splitlines()[0]
-            raise ConfigError(source or str(filename), f"not valid YAML{at}: {problem}") from err
+            raise ConfigError(source or str(filename), f"not valid YAML{yaml_problem(parse_err)}") from err
         if raw is None:
             raise ConfigError(source or str(filename), "is empty; expected a mapping of scenario fields") from err
         found = _locate_yaml_error(schema, raw, "")
         if found is None:
-            raise ConfigError(source or str(filename), str(err).strip().splitlines()[0]) from err
+            raise ConfigError(source or str(filename), first_line(err)) from err
         key, message = found
         raise ConfigError(key or "<top level>", message + where) from err
 
