@@ -45,7 +45,7 @@ from ftismc_drake.station.diagram import task_selection
 from ftismc_drake.systems.controllers import TABLE1_CONTROLLERS
 from ftismc_drake.runs.io import atomic_write_text, save_figure
 from ftismc_drake.runs.metrics import rmse
-from ftismc_drake.runs.store import Run, Saved, run_all
+from ftismc_drake.runs.store import Saved, run_all
 from ftismc_drake.studies.reproduce import table1_runs
 from ftismc_drake.station.scenario import Scenario, dump_scenario, load_scenario
 from ftismc_drake.systems.task_space import TaskKinematics
@@ -114,7 +114,7 @@ def mismatch_cases(base: Scenario, out: Path) -> tuple[list[Case], dict[str, tup
     return cases, labels
 
 
-def run_cases(cases: list[Case], workers: int | None, start: float) -> dict[str, dict[str, Saved]]:
+def run_cases(cases: list[Case], workers: int | None) -> dict[str, dict[str, Saved]]:
     """Runs what is not saved yet; returns, per case and controller, the saved run.
 
     Cases with the same scenario text (the shipped seven_link arm and the no-mismatch baseline)
@@ -122,21 +122,8 @@ def run_cases(cases: list[Case], workers: int | None, start: float) -> dict[str,
     """
     runs = {case.key: table1_runs(case.text, case.folder, case.controllers) for case in cases}
     labels = {run.key: key for key, mine in runs.items() for run in mine}
-    done, total = 0, 0
-
-    def on_plan(todo: list[Run], reused: list[Run]) -> None:
-        nonlocal total
-        total = len(todo)
-        print(f"{len(todo)} runs to do, {len(reused)} reused", flush=True)
-
-    def on_done(run: Run, summary: dict) -> None:
-        nonlocal done
-        done += 1
-        print(f"[{done}/{total}] {labels[run.key]} {run.controller}: {summary.get('status', 'ok')}, "
-              f"rmse after 1 s {rmse_norm(summary):.3e} m, run {summary['wall_s']:.0f} s, "
-              f"elapsed {time.perf_counter() - start:.0f} s", flush=True)
-
-    saved = iter(run_all([r for mine in runs.values() for r in mine], workers=workers, on_plan=on_plan, on_done=on_done))
+    saved = iter(run_all([r for mine in runs.values() for r in mine], workers=workers,
+                         say=lambda line: print(line, flush=True), label=lambda r: f"{labels[r.key]} {r.controller}"))
     return {key: {run.controller: next(saved) for run in mine} for key, mine in runs.items()}
 
 
@@ -265,7 +252,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.skip_mismatch:
         more, labels = mismatch_cases(base, out)
         cases += more
-    found = run_cases(cases, args.workers, start)
+    found = run_cases(cases, args.workers)
 
     if not args.skip_arms:
         rows = []

@@ -109,21 +109,8 @@ def main(argv: list[str] | None = None) -> int:
     out, baseline_dir = Path(args.out), Path(args.baseline)
     runs = plan(base, out, baseline_dir)
     variant_of = {run.key: key for key, mine in runs.items() for run in mine}
-    done, total = 0, 0
-
-    def on_plan(todo: list[Run], reused: list[Run]) -> None:
-        nonlocal total
-        total = len(todo)
-        print(f"{len(todo)} runs to do, {len(reused)} reused", flush=True)
-
-    def on_done(run: Run, summary: dict) -> None:
-        nonlocal done
-        done += 1
-        print(f"[{done}/{total}] {variant_of[run.key]} {run.controller}: {summary.get('status', 'ok')}, "
-              f"elapsed {time.perf_counter() - start:.0f} s", flush=True)
-
     saved = iter(run_all([r for mine in runs.values() for r in mine], workers=args.workers, keep_going=True,
-                         on_plan=on_plan, on_done=on_done))
+                         say=lambda line: print(line, flush=True), label=lambda r: f"{variant_of[r.key]} {r.controller}"))
     found = {key: {run.controller: next(saved) for run in mine} for key, mine in runs.items()}
     summaries = {key: {name: s.summary for name, s in mine.items()} for key, mine in found.items()}
 

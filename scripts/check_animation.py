@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Loads an `ftismc run --animate` page in headless Chromium and saves a screenshot (not CI).
 
-    python scripts/check_animation.py results/ftismc_bsp/animation.html [--out shot.png]
+    python scripts/check_animation.py results/paper/ftismc_bsp/animation.html [--out shot.png]
 
 Installs nothing: it needs a `chromium` (or `chromium-browser`, `google-chrome`) binary on PATH
 (on Debian: `apt-get install chromium`). The browser gets no network features at all

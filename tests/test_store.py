@@ -46,21 +46,22 @@ def test_a_current_run_is_reused_and_a_stale_or_missing_one_is_run(saved, text, 
     stamp = (root / "pid" / "log.npz").stat().st_mtime_ns
     other = text.replace("duration: 0.05", "duration: 0.04")
     runs = [Run(text, "pid", tmp_path / "pid", also=(root / "pid",)), Run(other, "pid", root / "pid")]
-    planned = []
-    again, stale = run_all(runs, workers=1, on_plan=lambda todo, reused: planned.append((todo, reused)))
+    lines = []
+    again, stale = run_all(runs, workers=1, say=lines.append)
     assert again.reused and again.folder == root / "pid" and again.summary == first.summary
     assert not stale.reused and stale.log().t[-1] == pytest.approx(0.04)
-    assert planned == [([runs[1]], [runs[0]])]
+    assert lines[:2] == [f"[reused] pid: saved run {runs[0].key[:12]} in {root / 'pid'}", "1 runs to do, 1 reused"]
+    assert lines[2].startswith("[1/1] pid: ok, rmse [")
     # The stale run replaced the one saved in that folder, so the first is no longer there.
     assert saved_summary(root / "pid", run_key(text, "pid")) is None
     assert (root / "pid" / "log.npz").stat().st_mtime_ns != stamp
 
 
 def test_the_same_run_asked_twice_is_simulated_once(text, tmp_path):
-    done = []
-    a, b = run_all([Run(text, "ctc", tmp_path / "a"), Run(text, "ctc", tmp_path / "b")], workers=1,
-                   on_done=lambda run, summary: done.append(run.folder))
-    assert done == [tmp_path / "a"] and a == b and not (tmp_path / "b").exists()
+    lines = []
+    a, b = run_all([Run(text, "ctc", tmp_path / "a"), Run(text, "ctc", tmp_path / "b")], workers=1, say=lines.append)
+    assert lines[0] == "1 runs to do, 0 reused" and len(lines) == 2
+    assert a == b and a.folder == tmp_path / "a" and not (tmp_path / "b").exists()
 
 
 def test_a_refused_run_is_recorded_when_asked_to_keep_going(text, tmp_path):

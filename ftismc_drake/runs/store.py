@@ -12,6 +12,7 @@ sweep's row carries the same key as its run_id.
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
@@ -131,15 +132,16 @@ def run_all(
     workers: int | None = None,
     force: bool = False,
     keep_going: bool = False,
-    on_plan: Callable[[list[Run], list[Run]], None] | None = None,
-    on_done: Callable[[Run, dict], None] | None = None,
+    say: Callable[[str], None] | None = None,
+    label: Callable[[Run], str] = lambda run: run.controller,
 ) -> list[Saved]:
     """Every run of `runs`, reused where a current copy is saved, else simulated; in order.
 
     Runs with the same key are simulated once (into the first one's folder) and shared.
     force: simulate every run again.  keep_going: a refused or crashed run is recorded as
     "rejected" (not saved) instead of raising.
-    on_plan(todo, reused) is called before anything runs; on_done(run, summary) as each ends.
+    say: progress lines (a "[reused]" line per reused run, then one per finished run), each
+        naming its run by `label(run)`.
     """
     from ftismc_drake.runs.parallel import run_jobs
 
@@ -156,11 +158,23 @@ def run_all(
         else:
             todo[run.key] = run
     pending = list(todo.values())
-    if on_plan:
-        on_plan(pending, [r for r in runs if r.key in found])
+    say = say or (lambda _line: None)
+    reused = [r for r in runs if r.key in found]
+    for run in reused:
+        say(f"[reused] {label(run)}: saved run {run.key[:12]} in {found[run.key].folder}")
+    say(f"{len(pending)} runs to do, {len(reused)} reused")
+    start, count = time.perf_counter(), 0
+
+    def done(i: int, summary: dict) -> None:
+        nonlocal count
+        count += 1
+        score = (f"rmse [{', '.join(f'{v:.3e}' for v in summary['rmse'])}] m, run {summary['wall_s']:.1f} s"
+                 if "rmse" in summary else summary.get("failure", ""))
+        say(f"[{count}/{len(pending)}] {label(pending[i])}: {summary.get('status', 'ok')}, {score}, "
+            f"elapsed {time.perf_counter() - start:.1f} s")
+
     job = execute_or_reject if keep_going else execute
-    summaries = run_jobs(job, [(r,) for r in pending], workers=workers,
-                         on_done=(lambda i, s: on_done(pending[i], s)) if on_done else None)
+    summaries = run_jobs(job, [(r,) for r in pending], workers=workers, on_done=done)
     for run, summary in zip(pending, summaries):
         found[run.key] = Saved(run.folder, summary, reused=False)
     return [found[r.key] for r in runs]

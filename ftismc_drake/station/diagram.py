@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -54,7 +54,6 @@ class BuiltDiagram:
 
     diagram: Diagram
     plant: MultibodyPlant
-    scene_graph: SceneGraph
     model_plant: MultibodyPlant
     controller: Diagram
     controller_name: str
@@ -62,8 +61,6 @@ class BuiltDiagram:
     kinematics: TaskKinematics
     log: VectorLogSink
     log_layout: dict[str, slice]
-    systems: dict = field(default_factory=dict)
-    monitor: RunMonitor | None = None
 
 
 def task_selection(scenario: Scenario, plant: MultibodyPlant) -> TaskSelection:
@@ -197,8 +194,6 @@ def build_diagram(
         tau_port = sat.get_output_port()
     builder.Connect(tau_port, plant.get_actuation_input_port())
 
-    systems = {"trajectory": traj, "admittance": admittance, **world}
-
     period = scenario.metrics.log_period
     sources = {
         "state": plant.get_state_output_port(),
@@ -225,7 +220,6 @@ def build_diagram(
     log.set_name("log")
     offsets = np.cumsum([0] + sizes)
     layout = {key: slice(int(a), int(b)) for key, a, b in zip(sources, offsets[:-1], offsets[1:])}
-    monitor = None
     if scenario.safety.monitor:
         monitor = builder.AddNamedSystem("run_monitor", RunMonitor(kin, name, monitor_limits(scenario)))
         builder.Connect(plant.get_state_output_port(), monitor.GetInputPort("plant_state"))
@@ -234,7 +228,7 @@ def build_diagram(
         before_build(builder, plant, scene_graph)
     diagram = builder.Build()
     diagram.set_name(f"ftismc_{scenario.name}_{name}")
-    return BuiltDiagram(diagram, plant, scene_graph, model_plant, ctrl, name, task, kin, log, layout, systems, monitor)
+    return BuiltDiagram(diagram, plant, model_plant, ctrl, name, task, kin, log, layout)
 
 
 def monitor_limits(scenario: Scenario) -> MonitorLimits:

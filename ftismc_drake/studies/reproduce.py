@@ -221,13 +221,10 @@ def table_markdown(scenario: Scenario, rows: Sequence[dict], pairs: Sequence[dic
 class StudyResult:
     """What `run_study` produced.
 
-    summaries: controller -> summary.json contents.  rows: Table 1 rows.  pairs: ranking rows.
-    ran, reused: controllers simulated now and reused from saved runs.  wall_s: total seconds.
-    files: every file written.
+    pairs: ranking rows.  ran, reused: controllers simulated now and reused from saved runs.
+    wall_s: total seconds.  files: every file written.
     """
 
-    summaries: dict[str, dict]
-    rows: list[dict]
     pairs: list[dict]
     ran: list[str] = field(default_factory=list)
     reused: list[str] = field(default_factory=list)
@@ -263,28 +260,9 @@ def run_study(
     out = Path(out_dir)
     text = dump_scenario(scenario)
     files = [atomic_write_text(out / "scenario.yaml", text)]
-    done, total = 0, 0
-
-    def on_plan(todo: list[Run], reused: list[Run]) -> None:
-        nonlocal total
-        for run in reused:
-            say(f"[reused] {run.controller}: saved run matches scenario {run.key[:12]}")
-        if todo:
-            say(f"running {len(todo)} controller(s) on {scenario.duration:g} s of "
-                f"'{scenario.name}': {', '.join(r.controller for r in todo)}")
-        total = len(todo)
-
-    def on_done(run: Run, summary: dict) -> None:
-        nonlocal done
-        done += 1
-        rmse = ", ".join(f"{v:.3e}" for v in summary["rmse"])
-        say(f"[{done}/{total}] {run.controller}: rmse [{rmse}] m, "
-            f"run {summary.get('wall_s', float('nan')):.1f} s, elapsed {time.perf_counter() - start:.1f} s")
-
     # The slowest runs (the layers') start first, so the pool finishes sooner.
     runs = sorted(table1_runs(text, out, controllers), key=lambda r: _cost(r.controller))
-    saved = dict(zip((r.controller for r in runs),
-                     run_all(runs, workers=workers, force=force, on_plan=on_plan, on_done=on_done)))
+    saved = dict(zip((r.controller for r in runs), run_all(runs, workers=workers, force=force, say=say)))
     summaries = {name: saved[name].summary for name in controllers}
     pending = [r.controller for r in runs if not saved[r.controller].reused]
     reused = [c for c in controllers if saved[c].reused]
@@ -305,4 +283,4 @@ def run_study(
         "wall_s": round(wall, 3), "ran": list(pending), "reused": reused,
         "run_wall_s": {name: summaries[name].get("wall_s") for name in controllers},
     }))
-    return StudyResult(summaries, rows, pairs, list(pending), reused, wall, files)
+    return StudyResult(pairs, pending, reused, wall, files)

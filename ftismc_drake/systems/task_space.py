@@ -122,7 +122,6 @@ class TaskKinematics:
         self.task = task
         self._frame: Frame = plant.GetFrameByName(task.frame)
         self._point = np.asarray(task.point, dtype=float).reshape(3, 1)
-        self._S = task.selector()
         self._rows = _as_slice([AXIS_INDEX[a] for a in task.axes])
         self._origin = np.asarray(task.origin, dtype=float)
         self._scratch = plant.CreateDefaultContext()
