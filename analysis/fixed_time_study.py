@@ -44,13 +44,14 @@ import numpy as np
 
 from ftismc_drake.arms.plant import make_model_plant
 from ftismc_drake.station.diagram import task_selection
+from ftismc_drake.station.preflight import arm_reach
 from ftismc_drake.systems.controllers.surfaces import make_surface
 from ftismc_drake.systems.controllers import LAYERS, split_name
 from ftismc_drake.runs.io import atomic_write_text, save_figure, write_json
 from ftismc_drake.runs.metrics import settling_time
 from ftismc_drake.runs.parallel import run_jobs
 from ftismc_drake.systems.task_space import smallest_singular_value
-from ftismc_drake.station.scenario import Scenario, dump_scenario, load_scenario
+from ftismc_drake.station.scenario import Scenario, apply_overrides, dump_scenario, load_scenario
 from ftismc_drake.systems.task_space import AXIS_INDEX, TaskKinematics
 from ftismc_drake.systems.trajectory import DesiredTrajectory
 from ftismc_drake.util.formatting import csv_text, first_line
@@ -58,14 +59,12 @@ from ftismc_drake.util.formatting import csv_text, first_line
 
 def study_scenario(base: Scenario, duration: float) -> Scenario:
     """The paper's scenario without the human push, with the task origin pinned."""
-    from pydrake.common.yaml import yaml_load_typed
-
     plant = make_model_plant(base.arm.model)
     origin = [float(v) for v in task_selection(base, plant).origin]
     overrides = (f"duration: {duration!r}\n"
                  f"human: {{amplitudes: {[0.0] * base.task_dim}}}\n"
                  f"arm: {{task_origin: {origin}}}\n")
-    return yaml_load_typed(schema=Scenario, data=overrides, defaults=base)
+    return apply_overrides(base, overrides, source="the fixed-time study")
 
 
 def initial_conditions(scenario: Scenario, n: int, min_singular: float, seed: int = 7) -> list[dict]:
@@ -81,7 +80,7 @@ def initial_conditions(scenario: Scenario, n: int, min_singular: float, seed: in
     ref0 = DesiredTrajectory(t.center, t.radius, t.rate, t.e1, t.e2, t.phase).evaluate(0.0)
     d = task.dim
     x_r0, xdot_r0 = ref0[:d], ref0[d : 2 * d]
-    reach = reach_of(plant, kin)
+    _, reach = arm_reach(kin, q_paper)  # the sum of the link lengths
     frame = plant.GetFrameByName(task.frame)
     rows = [AXIS_INDEX[a] for a in task.axes]  # world axes of the task coordinates
     rng = np.random.default_rng(seed)
@@ -117,17 +116,6 @@ def initial_conditions(scenario: Scenario, n: int, min_singular: float, seed: in
         else:
             raise RuntimeError(f"no reachable nonsingular start at |e0| = {norm:.3g} m")
     return out
-
-
-def reach_of(plant, kin: TaskKinematics) -> float:
-    """The workspace size: the distance from the first moving joint to the end effector when
-    the arm is stretched straight (all joint angles zero)."""
-    ctx = plant.CreateDefaultContext()
-    plant.SetPositions(ctx, np.zeros(plant.num_positions()))
-    joint = next(plant.get_joint(i) for i in plant.GetJointIndices() if plant.get_joint(i).num_positions())
-    base = joint.frame_on_parent().CalcPoseInWorld(ctx).translation()
-    kin.position(np.zeros(plant.num_positions()))
-    return float(np.linalg.norm(kin.world_point() - base))
 
 
 def run_one(scenario_yaml: str, controller: str, q0: list[float], v0: list[float], band: float,

@@ -47,7 +47,7 @@ from ftismc_drake.runs.io import atomic_write_text, save_figure
 from ftismc_drake.runs.metrics import rmse
 from ftismc_drake.runs.store import Saved, run_all
 from ftismc_drake.studies.reproduce import table1_runs
-from ftismc_drake.station.scenario import Scenario, dump_scenario, load_scenario
+from ftismc_drake.station.scenario import Scenario, apply_overrides, dump_scenario, load_scenario
 from ftismc_drake.systems.task_space import TaskKinematics
 from ftismc_drake.util.formatting import cell_text, csv_text
 
@@ -108,7 +108,7 @@ def mismatch_cases(base: Scenario, out: Path) -> tuple[list[Case], dict[str, tup
     for kind in KINDS:
         for size in kind.sizes:
             key = f"{kind.name}={size:g}"
-            s = yaml_load_typed(schema=Scenario, data=kind.override(size, arm_mass, inertia), defaults=base)
+            s = apply_overrides(base, kind.override(size, arm_mass, inertia), source=f"mismatch {key}")
             cases.append(Case(key, out / "mismatch" / key, dump_scenario(s), MISMATCH_CONTROLLERS))
             labels[key] = (kind.name, size)
     return cases, labels

@@ -34,7 +34,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pydrake.common.yaml import yaml_load_typed
 
 from ftismc_drake.systems.controllers import TABLE1_CONTROLLERS
 from ftismc_drake.runs.io import atomic_write_text, save_figure
@@ -43,7 +42,7 @@ from ftismc_drake.runs.store import STATUS_REJECTED, Run, run_all
 from ftismc_drake.studies.reproduce import (
     RANKING_CLAIMS, RANKING_METRICS, claim_verdicts, ranking, table1_runs, table_rows,
 )
-from ftismc_drake.station.scenario import Scenario, dump_scenario, load_scenario
+from ftismc_drake.station.scenario import Scenario, apply_overrides, dump_scenario, load_scenario
 from ftismc_drake.util.formatting import csv_text
 
 ISMC = ("ismc_pid", "ismc_ctc", "ismc_bsp", "ftismc_bsp")
@@ -84,7 +83,7 @@ def plan(base: Scenario, out: Path, baseline_dir: Path) -> dict[str, list[Run]]:
     """The store's runs of every variant (the baseline's also found under --baseline)."""
     runs = {"baseline": table1_runs(dump_scenario(base), out / "baseline", also=(baseline_dir,))}
     for v in VARIANTS:
-        text = dump_scenario(yaml_load_typed(schema=Scenario, data=v.override, defaults=base))
+        text = dump_scenario(apply_overrides(base, v.override, source=f"variant {v.key}"))
         runs[v.key] = table1_runs(text, out / v.key, v.controllers)
     return runs
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from ftismc_drake.cli import main
+from ftismc_drake.runs.log import RunLog
 
 REQUIRED = {"controller", "duration", "rmse", "rmse_after_1s", "settling_time", "max_abs_tau",
             "steps", "derivative_evaluations", "wall_s"}
@@ -21,9 +22,9 @@ def test_run_writes_log_summary_and_figure(tmp_path, name):
     assert REQUIRED <= set(summary)
     assert summary["controller"] == name and summary["duration"] == 2.0
     assert len(summary["rmse"]) == 2 and summary["steps"] > 0
-    log = np.load(out / "log.npz")
+    log = RunLog.load(out / "log.npz")
     for key in ("t", "q", "v", "x", "x_r", "x_d", "f_e", "u", "tau"):
-        assert key in log.files
+        assert key in log
     assert log["t"][-1] == pytest.approx(2.0)
     e = log["x"] - log["x_r"]
     late = np.max(np.abs(e[:, log["t"] > 1.5]))

@@ -13,6 +13,7 @@ from ftismc_drake import cli
 from ftismc_drake.runs.simulate import simulate
 from ftismc_drake.systems.controllers import CONTROLLER_NAMES
 from ftismc_drake.runs.io import write_summary
+from ftismc_drake.runs.log import RunLog
 from ftismc_drake.station.preflight import admittance_offset, check_scenario
 from ftismc_drake.station.scenario import apply_overrides, load_scenario
 from ftismc_drake.util.validation import ConfigError
@@ -217,8 +218,7 @@ def test_failed_run_writes_partial_outputs_and_exits_1(capsys, tmp_path):
     assert len(lines) == 1 and lines[0].startswith("ftismc: run failed: t = ") and "NaN or Inf" in lines[0]
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["status"] == "failed" and "NaN or Inf" in summary["failure"]
-    with np.load(tmp_path / "log.npz") as log:
-        assert 0 < log["t"][-1] <= summary["simulated_s"] < 0.5
+    assert 0 < RunLog.load(tmp_path).t[-1] <= summary["simulated_s"] < 0.5
     assert not list(tmp_path.glob(".*.tmp"))
 
 

@@ -55,13 +55,11 @@ def test_plot_of_a_folder_without_a_log_is_a_one_line_error(tmp_path, capsys):
 
 
 def test_every_standard_figure_labels_its_axes_with_units(animated_run):
-    import numpy as np
-
+    from ftismc_drake.runs.log import RunLog
     from ftismc_drake.studies import plotting
 
     run_dir, _ = animated_run
-    with np.load(run_dir / "log.npz") as data:
-        logs = {k: data[k] for k in data.files}
+    logs = RunLog.load(run_dir)
     for draw in (plotting.tracking_figure, plotting.inputs_figure, plotting.human_figure,
                  plotting.sliding_figure):
         fig = draw(logs, "t")

@@ -10,6 +10,7 @@ from ftismc_drake.runs import store
 from ftismc_drake.runs.io import write_json
 from ftismc_drake.runs.simulate import simulate
 from ftismc_drake.station.scenario import dump_scenario
+from ftismc_drake.util.formatting import vector_text
 from ftismc_drake.studies.plotting import save_run_figures
 from ftismc_drake.cli.common import add_scenario_arguments, check_controller, scenario_from_args
 
@@ -47,6 +48,5 @@ def main(args: argparse.Namespace) -> int:
         print(f"ftismc: run failed: {s['failure']} (logs up to t = {s['simulated_s']:.6g} s written to {out})",
               file=sys.stderr)
         return 1
-    rmse = ", ".join(f"{v:.3e}" for v in s["rmse"])
-    print(f"{name}: rmse [{rmse}] m, settling {s['settling_time']} s, wall {s['wall_s']} s -> {out}")
+    print(f"{name}: rmse {vector_text(s['rmse'], '.3e')} m, settling {s['settling_time']} s, wall {s['wall_s']} s -> {out}")
     return 0

@@ -95,11 +95,7 @@ class RunLog(Mapping):
     @classmethod
     def load(cls, path: str | Path) -> RunLog:
         """Reads a log.npz written by `save`; a folder means its log.npz."""
-        path = Path(path)
-        if path.is_dir():
-            path = path / "log.npz"
-        if not path.is_file():
-            raise FileNotFoundError(f"no run log at {path}")
+        path = Path(path) / "log.npz" if Path(path).is_dir() else Path(path)
         with np.load(path) as data:
             return cls.from_signals({key: data[key] for key in data.files}, source=str(path))
 

@@ -93,10 +93,6 @@ def table_rows(summaries: dict[str, dict]) -> list[dict]:
     return rows
 
 
-def table_csv(rows: Sequence[dict]) -> str:
-    return csv_text(TABLE_COLUMNS, rows)
-
-
 # ---- ranking ------------------------------------------------------------------------------
 
 
@@ -148,10 +144,6 @@ def claim_verdicts(pairs: Sequence[dict]) -> list[dict]:
 
 RANKING_COLUMNS = ("claim", "metric", "axis", "better", "worse", "better_value", "worse_value",
                    "holds", "paper_holds")
-
-
-def ranking_csv(pairs: Sequence[dict]) -> str:
-    return csv_text(RANKING_COLUMNS, pairs)
 
 
 # ---- markdown -----------------------------------------------------------------------------
@@ -232,11 +224,6 @@ class StudyResult:
     files: list[Path] = field(default_factory=list)
 
 
-# Rough relative cost of a run, so the slowest jobs start first and the pool finishes sooner.
-def _cost(name: str) -> int:
-    return 0 if "_" in name else 1
-
-
 def run_study(
     scenario: Scenario,
     out_dir: str | Path,
@@ -260,8 +247,8 @@ def run_study(
     out = Path(out_dir)
     text = dump_scenario(scenario)
     files = [atomic_write_text(out / "scenario.yaml", text)]
-    # The slowest runs (the layers') start first, so the pool finishes sooner.
-    runs = sorted(table1_runs(text, out, controllers), key=lambda r: _cost(r.controller))
+    # The slowest runs (the layers', named <layer>_<nominal>) start first, so the pool finishes sooner.
+    runs = sorted(table1_runs(text, out, controllers), key=lambda r: "_" not in r.controller)
     saved = dict(zip((r.controller for r in runs), run_all(runs, workers=workers, force=force, say=say)))
     summaries = {name: saved[name].summary for name in controllers}
     pending = [r.controller for r in runs if not saved[r.controller].reused]
@@ -269,8 +256,8 @@ def run_study(
 
     rows = table_rows(summaries)
     pairs = ranking(summaries)
-    files.append(atomic_write_text(out / "table1.csv", table_csv(rows)))
-    files.append(atomic_write_text(out / "ranking.csv", ranking_csv(pairs)))
+    files.append(atomic_write_text(out / "table1.csv", csv_text(TABLE_COLUMNS, rows)))
+    files.append(atomic_write_text(out / "ranking.csv", csv_text(RANKING_COLUMNS, pairs)))
     files.append(atomic_write_text(out / "table1.md", table_markdown(scenario, rows, pairs)))
     if figures:
         from ftismc_drake.studies.paper_figures import save_paper_figures

@@ -21,12 +21,12 @@ def vector_text(values: Iterable, spec: str = ".4g", brackets: str = "[]") -> st
     return brackets[0] + ", ".join(format(float(v), spec) for v in values) + brackets[1]
 
 
-def cell_text(value, spec: str = ".3e", none: str = "-", yes: str = "yes", no: str = "**NO**") -> str:
-    """A number in a Markdown table: `format(value, spec)`, `none` for None, yes/no for booleans."""
+def cell_text(value, spec: str = ".3e", none: str = "-") -> str:
+    """A number in a Markdown table: `format(value, spec)`, `none` for None, yes/**NO** for booleans."""
     if value is None:
         return none
     if isinstance(value, (bool, np.bool_)):
-        return yes if value else no
+        return "yes" if value else "**NO**"
     return format(value, spec)
 
 
