@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 
-from ftismc_drake.systems.controllers import CONTROLLER_NAMES
 from ftismc_drake.station.scenario import Scenario, load_scenario
 
 SCENARIO_HELP = "scenario YAML (default: the paper's, ftismc_drake/scenarios/paper.yaml)"
@@ -27,9 +26,3 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     if getattr(args, "mode", None):
         overrides.append(f"control: {{mode: {args.mode}}}")
     return load_scenario(args.scenario, overrides, duration=getattr(args, "duration", None))
-
-
-def check_controller(name: str) -> str:
-    if name not in CONTROLLER_NAMES:
-        raise ValueError(f"unknown controller {name!r}; valid names: {', '.join(CONTROLLER_NAMES)}")
-    return name
