@@ -85,8 +85,9 @@ class RunLog(Mapping):
         return dict(self.items())
 
     def first(self, samples: int) -> RunLog:
-        """The log of the first `samples` samples."""
-        return RunLog.from_signals({k: v[..., :samples] for k, v in self.items()})
+        """The log of the first `samples` samples (signals not sampled in time are kept whole)."""
+        return RunLog.from_signals({k: v[..., :samples] if v.shape[-1:] == self.t.shape else v
+                                    for k, v in self.items()})
 
     def save(self, path: str | Path) -> Path:
         """Writes the signals as a compressed .npz, atomically."""

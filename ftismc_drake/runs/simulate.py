@@ -107,8 +107,8 @@ def finite_prefix(logs: RunLog) -> RunLog:
     is scored over these)."""
     good = np.ones(logs.t.size, dtype=bool)
     for key, value in logs.items():
-        if key != "t":
-            good &= np.all(np.isfinite(value), axis=0)
+        if key != "t" and value.shape[-1:] == logs.t.shape:
+            good &= np.all(np.isfinite(value.reshape(-1, logs.t.size)), axis=0)
     return logs.first(int(np.argmin(good)) if not np.all(good) else logs.t.size)
 
 

@@ -21,11 +21,11 @@ fields are uniform(a, b), loguniform(a, b), normal(mean, std), integers(a, b) (b
 included) or choice(v1, v2, ...). Draws come from numpy's default_rng(seed) in sample order, so a
 sweep extended to more samples repeats the first ones exactly.
 
-Every run is one row: its run_id (the run store's key, `store.run_key`: a hash of the controller,
-the complete scenario it ran and the package code, so a row is never mistaken for another run), the controller, the varied fields, the sample
-index, and the run's summary flattened (lists as name[i], nested maps as a.b). Rows are made in
-the workers as formatted text, so the table does not depend on which backend or process made
-them. The table is resumable: each finished row is appended (and fsynced) to a journal beside
+Every run is one row: its run_id (the run store's key, `store.run_key`: a hash of the
+controller, the complete scenario it ran and the package code, so a row is never mistaken for
+another run), the controller, the varied fields, the sample index, and the run's summary
+flattened (lists as name[i], nested maps as a.b). Rows are made in the workers as formatted
+text, so the table does not depend on which backend or process made them. The table is resumable: each finished row is appended (and fsynced) to a journal beside
 it, the CSV itself is rewritten atomically (`io.atomic_write_text`) at most every few seconds
 and at the end, and a rerun skips every run_id already in the table or the journal.
 """
