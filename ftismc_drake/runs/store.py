@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
 
-from ftismc_drake.runs.io import atomic_write_bytes, write_summary
+from ftismc_drake.runs.io import write_summary
 from ftismc_drake.runs.log import RunLog
 from ftismc_drake.runs.provenance import run_digest
 from ftismc_drake.util.formatting import first_line, vector_text
@@ -51,18 +51,14 @@ def saved_summary(folder: str | Path, key: str) -> dict | None:
 
 
 def save(folder: str | Path, log: RunLog, summary: dict, key: str) -> dict:
-    """Saves a run: the log, then the summary with its key (returned).
-
-    The old summary goes first, as a new log beside another run's summary would pass as
-    complete if the process died in between; a summary of this same run is put back once the
-    log is in place, so `write_summary` keeps it byte-identical when the results are.
-    """
+    """Saves a run: the log, then the summary with its key (returned). A summary of another run
+    goes first, as it would pass for complete beside this run's log if the process died in
+    between; one of this same run stays, so `write_summary` keeps it byte-identical when the
+    results are."""
     path = Path(folder) / SUMMARY
-    previous = path.read_bytes() if saved_summary(folder, key) is not None else None
-    path.unlink(missing_ok=True)
+    if saved_summary(folder, key) is None:
+        path.unlink(missing_ok=True)
     log.save(Path(folder) / LOG)
-    if previous:
-        atomic_write_bytes(path, previous)
     summary = dict(summary, **{KEY: key})
     write_summary(path, summary)
     return summary
