@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 from pydrake.multibody.parsing import Parser
 from pydrake.math import RigidTransform
@@ -9,6 +12,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import RevoluteJoint, RotationalInertia, SpatialInertia
 
 from ftismc_drake.arms.models import model_path, scaled_sdf
+from ftismc_drake.arms.urdf import ArmLoadReport, ModelError, add_urdf
 
 
 def add_arm(
@@ -17,13 +21,64 @@ def add_arm(
     *,
     mass_scale: float = 1.0,
     length_scale: float = 1.0,
-) -> None:
-    """Parses the arm into `plant` (not finalised), optionally with scaled masses and lengths."""
+) -> ArmLoadReport:
+    """Parses the arm into `plant` (not finalised), optionally with scaled masses and lengths.
+
+    A URDF goes through the loader of `arms.urdf` (the report says what it repaired); an SDF
+    model is parsed as it is (an empty report).
+    """
+    path = model_path(model)
+    if path.suffix.lower() == ".urdf":
+        return add_urdf(plant, path, mass_scale=mass_scale, length_scale=length_scale)
     parser = Parser(plant)
     if mass_scale == 1.0 and length_scale == 1.0:
-        parser.AddModels(str(model_path(model)))
+        parser.AddModels(str(path))
     else:
         parser.AddModelsFromString(scaled_sdf(model, mass_scale, length_scale), "sdf")
+    return ArmLoadReport(model=str(path))
+
+
+def check_fully_actuated(plant: MultibodyPlant, model: str) -> None:
+    """Raises ModelError unless every velocity of the finalised `plant` has its own actuator, in
+    velocity order (the controllers output one generalized force per velocity, which goes to
+    the actuation input as it is)."""
+    B = plant.MakeActuationMatrix()
+    if B.shape == (plant.num_velocities(),) * 2 and np.array_equal(B, np.eye(plant.num_velocities())):
+        return
+    for j in plant.GetJointIndices():
+        joint = plant.get_joint(j)
+        for k in range(joint.velocity_start(), joint.velocity_start() + joint.num_velocities()):
+            if k >= B.shape[0] or not np.any(B[k]):
+                raise ModelError(f"{model}: joint {joint.name()!r} has no actuator; the controllers need "
+                                 "a fully actuated arm")
+    raise ModelError(f"{model}: the actuators are not in the joints' velocity order")
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Per joint, in velocity order: actuator effort limit (N m; inf where the model gives
+    none) and velocity limit (rad/s; inf where none)."""
+
+    torque: tuple[float, ...]
+    velocity: tuple[float, ...]
+
+
+def model_limits(plant: MultibodyPlant) -> JointLimits:
+    """The torque and velocity limits the finalised, fully actuated `plant` was given by its
+    model file (URDF <limit effort velocity>, SDF <effort> <velocity>)."""
+    n = plant.num_velocities()
+    torque = [math.inf] * n
+    for a in plant.GetJointActuatorIndices():
+        actuator = plant.get_joint_actuator(a)
+        limit = actuator.effort_limit()
+        torque[actuator.joint().velocity_start()] = float(limit) if limit > 0 else math.inf
+    velocity = [math.inf] * n
+    for j in plant.GetJointIndices():
+        joint = plant.get_joint(j)
+        for k in range(joint.num_velocities()):
+            upper, lower = joint.velocity_upper_limits()[k], joint.velocity_lower_limits()[k]
+            velocity[joint.velocity_start() + k] = float(min(upper, -lower))
+    return JointLimits(tuple(torque), tuple(velocity))
 
 
 def add_payload(plant: MultibodyPlant, frame: str, mass: float, point) -> None:

@@ -47,4 +47,21 @@ def main(args: argparse.Namespace) -> int:
         return 1
     rmse = ", ".join(f"{v:.3e}" for v in s["rmse"])
     print(f"{name}: rmse [{rmse}] m, settling {s['settling_time']} s, wall {s['wall_s']} s -> {out}")
+    if s.get("torque_limit") is not None or "peak_velocity_ratio" in s:
+        print(limits_line(s))
+    return 0
+
+
+def limits_line(s: dict) -> str:
+    """The run against the joint limits, one line: per joint peak ratios and saturated fraction."""
+    def fmt(values):
+        return "[" + ", ".join("-" if v is None else f"{v:.2f}" for v in values) + "]"
+    parts = []
+    if s.get("torque_limit") is not None:
+        parts.append(f"peak_torque_ratio {fmt(s['peak_torque_ratio'])}")
+        parts.append(f"saturated_fraction {fmt(s['saturated_fraction'])} ({s['torque_limit_action']})")
+    if "peak_velocity_ratio" in s:
+        parts.append(f"peak_velocity_ratio {fmt(s['peak_velocity_ratio'])}")
+    within = s.get("torque_within_limits", True) and s.get("velocity_within_limits", True)
+    return "limits: " + ", ".join(parts) + (" - within the limits" if within else " - BEYOND the limits")
     return 0

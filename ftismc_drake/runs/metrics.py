@@ -61,6 +61,13 @@ def saturated_fraction(commanded: np.ndarray, limit) -> list[float]:
     return [float(v) for v in np.mean(over, axis=1)]
 
 
+def peak_ratio(values: np.ndarray, limit) -> list[float | None]:
+    """Per row, max_t |value| / limit (None where the limit is infinite: no limit; NaN
+    peaks when there are no samples)."""
+    peaks = peak_abs(values)
+    return [None if not np.isfinite(l) else p / float(l) for p, l in zip(peaks, limit)]
+
+
 def tracking_summary(t: np.ndarray, e: np.ndarray, tau: np.ndarray, *, band: float,
                      window_start: float, settle_until: float | None) -> dict:
     """The standard scores of a run, as plain floats for JSON.

@@ -8,7 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
-from ftismc_drake.runs.metrics import saturated_fraction, tracking_summary
+from ftismc_drake.arms.plant import JointLimits
+from ftismc_drake.runs.metrics import peak_ratio, saturated_fraction, tracking_summary
 from ftismc_drake.runs.uncertainty import lumped_uncertainty
 from ftismc_drake.station import preflight
 from ftismc_drake.station.diagram import (
@@ -86,7 +87,9 @@ def simulate(
     scored = finite_prefix(logs) if failure else logs
     summary = summarize(scenario, built.controller_name, scored, duration)
     summary.update(assumption1(scenario, built, scored))
-    summary.update(torque_saturation(scenario, logs))
+    summary.update(torque_saturation(scenario, logs, built.limits))
+    if built.load_report is not None and built.load_report.notes():
+        summary["model_load"] = built.load_report.as_dict()
     summary.update(
         steps=int(simulator.get_num_steps_taken()),
         derivative_evaluations=int(simulator.get_integrator().get_num_derivative_evaluations()),
@@ -113,14 +116,34 @@ def finite_prefix(logs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     return {key: (value[..., :end] if value.shape[-1] == t.size else value) for key, value in logs.items()}
 
 
-def torque_saturation(scenario: Scenario, logs: dict[str, np.ndarray]) -> dict:
-    """Whether and how long each joint's commanded torque exceeded arm.torque_limit."""
-    limit = scenario.arm.torque_limit
-    if not limit:
-        return {"torque_limit": None}
-    fraction = saturated_fraction(logs["tau_cmd"], limit)
-    return {"torque_limit": [float(v) for v in limit], "torque_limit_action": scenario.safety.torque_limit_action,
-            "saturated_fraction": fraction, "torque_saturated": any(f > 0 for f in fraction)}
+def _limit_list(values) -> list[float | None]:
+    return [float(v) if np.isfinite(v) else None for v in values]
+
+
+def torque_saturation(scenario: Scenario, logs: dict[str, np.ndarray], limits: JointLimits | None = None) -> dict:
+    """The run against the joint limits (`limits`, default arm.torque_limit and no velocity
+    limit): per joint, peak_torque_ratio = max |commanded tau_i| / limit_i (the controller's
+    torque, before any clipping), peak_velocity_ratio = max |v_i| / limit_i, and the fraction
+    of the samples each joint's commanded torque was beyond its limit. None where a joint has
+    no limit; "torque_limit": None when no joint has one."""
+    if limits is None:
+        n = logs["tau"].shape[0]
+        limits = JointLimits(tuple(scenario.arm.torque_limit) or (np.inf,) * n, (np.inf,) * n)
+    out = {}
+    if any(np.isfinite(limits.velocity)):
+        ratio = peak_ratio(logs["v"], limits.velocity)
+        out.update(velocity_limit=_limit_list(limits.velocity), peak_velocity_ratio=ratio,
+                   velocity_within_limits=bool(all(r is None or r <= 1.0 for r in ratio)))
+    if not any(np.isfinite(limits.torque)):
+        return {"torque_limit": None, **out}
+    commanded = logs.get("tau_cmd", logs["tau"])
+    fraction = saturated_fraction(commanded, limits.torque)
+    ratio = peak_ratio(commanded, limits.torque)
+    return {"torque_limit": _limit_list(limits.torque), "torque_limit_action": scenario.safety.torque_limit_action,
+            "saturated_fraction": fraction, "torque_saturated": any(f > 0 for f in fraction),
+            "peak_torque_ratio": ratio, "worst_peak_torque_ratio": max((r for r in ratio if r is not None),
+                                                                       default=None),
+            "torque_within_limits": bool(all(r is None or r <= 1.0 for r in ratio)), **out}
 
 
 def assumption1(scenario: Scenario, built: BuiltDiagram, logs: dict[str, np.ndarray]) -> dict:

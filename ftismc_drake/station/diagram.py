@@ -23,11 +23,15 @@ from pydrake.systems.primitives import (
 )
 
 from ftismc_drake.arms.plant import (
+    JointLimits,
     add_arm,
     add_payload,
+    check_fully_actuated,
     make_model_plant,
+    model_limits,
     set_joint_damping,
 )
+from ftismc_drake.arms.urdf import ArmLoadReport, ModelError
 from ftismc_drake.station.scenario import Scenario
 from ftismc_drake.systems.admittance import AdmittanceFilter
 from ftismc_drake.systems.controllers import Gains, make_controller, split_name
@@ -64,6 +68,8 @@ class BuiltDiagram:
     log_layout: dict[str, slice]
     systems: dict = field(default_factory=dict)
     monitor: RunMonitor | None = None
+    limits: JointLimits | None = None
+    load_report: ArmLoadReport | None = None
 
 
 def task_selection(scenario: Scenario, plant: MultibodyPlant) -> TaskSelection:
@@ -129,13 +135,14 @@ def build_diagram(
     builder = builder or DiagramBuilder()
     a, mm = scenario.arm, scenario.mismatch
     plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.0), builder)
-    add_arm(plant, a.model)
+    load_report = load_arm(plant, a.model)
     if mm.payload_kg > 0:
         add_payload(plant, a.ee_frame, mm.payload_kg, mm.payload_point)
     if mm.joint_friction:
         set_joint_damping(plant, mm.joint_friction)
     plant.Finalize()
     n = plant.num_velocities()
+    limits = joint_limits(scenario, plant)
     q0 = np.asarray(a.q0, dtype=float)
     if q0.size != plant.num_positions():
         raise ConfigError("arm.q0", f"must have {plant.num_positions()} entries for {a.model}, got {q0.size}")
@@ -188,10 +195,9 @@ def build_diagram(
     builder.Connect(plant.get_state_output_port(), ctrl.GetInputPort("plant_state"))
 
     tau_port = ctrl.GetOutputPort("generalized_force")
-    if a.torque_limit:
-        if len(a.torque_limit) != n:
-            raise ConfigError("arm.torque_limit", f"must have {n} entries for {a.model} (or none), got {len(a.torque_limit)}")
-        limit = np.asarray(a.torque_limit, dtype=float)
+    limited = has_torque_limit(limits)
+    if limited and scenario.safety.torque_limit_action != "report":
+        limit = np.asarray(limits.torque, dtype=float)
         sat = builder.AddNamedSystem("torque_limit", Saturation(-limit, limit))
         builder.Connect(tau_port, sat.get_input_port())
         tau_port = sat.get_output_port()
@@ -210,7 +216,7 @@ def build_diagram(
         # The arm's own forward dynamics, so Psi (uncertainty.py) needs no re-simulation.
         "vdot": plant.get_generalized_acceleration_output_port(),
     }
-    if a.torque_limit:  # the commanded torque, before the actuators clip it
+    if limited:  # the commanded torque, before the actuators clip it
         sources["tau_cmd"] = ctrl.GetOutputPort("generalized_force")
     if ctrl.HasOutputPort("sliding_variable"):
         sources["sigma"] = ctrl.GetOutputPort("sliding_variable")
@@ -227,19 +233,51 @@ def build_diagram(
     layout = {key: slice(int(a), int(b)) for key, a, b in zip(sources, offsets[:-1], offsets[1:])}
     monitor = None
     if scenario.safety.monitor:
-        monitor = builder.AddNamedSystem("run_monitor", RunMonitor(kin, name, monitor_limits(scenario)))
+        monitor = builder.AddNamedSystem("run_monitor", RunMonitor(kin, name, monitor_limits(scenario, limits)))
         builder.Connect(plant.get_state_output_port(), monitor.GetInputPort("plant_state"))
         builder.Connect(ctrl.GetOutputPort("generalized_force"), monitor.GetInputPort("commanded_torque"))
     if before_build is not None:
         before_build(builder, plant, scene_graph)
     diagram = builder.Build()
     diagram.set_name(f"ftismc_{scenario.name}_{name}")
-    return BuiltDiagram(diagram, plant, scene_graph, model_plant, ctrl, name, task, kin, log, layout, systems, monitor)
+    return BuiltDiagram(diagram, plant, scene_graph, model_plant, ctrl, name, task, kin, log, layout, systems, monitor,
+                        limits, load_report)
 
 
-def monitor_limits(scenario: Scenario) -> MonitorLimits:
-    """What the run monitor checks for this scenario (`safety`, `arm.torque_limit`)."""
-    s, limit = scenario.safety, scenario.arm.torque_limit
+def load_arm(plant: MultibodyPlant, model: str, **scales) -> ArmLoadReport:
+    """`add_arm`, with a model the loader cannot take reported as a ConfigError on arm.model."""
+    try:
+        return add_arm(plant, model, **scales)
+    except (ModelError, FileNotFoundError) as err:
+        raise ConfigError("arm.model", str(err)) from None
+
+
+def joint_limits(scenario: Scenario, plant: MultibodyPlant) -> JointLimits:
+    """The limits the run is held to and scored against: arm.torque_limit and
+    arm.velocity_limit where given, the model's own where empty (finalised plant)."""
+    a = scenario.arm
+    try:
+        check_fully_actuated(plant, a.model)
+    except ModelError as err:
+        raise ConfigError("arm.model", str(err)) from None
+    model = model_limits(plant)
+    n = plant.num_velocities()
+    for name, given in (("torque_limit", a.torque_limit), ("velocity_limit", a.velocity_limit)):
+        if given and len(given) != n:
+            raise ConfigError(f"arm.{name}", f"must have {n} entries for {a.model} (or none), got {len(given)}")
+    return JointLimits(tuple(float(v) for v in a.torque_limit) or model.torque,
+                       tuple(float(v) for v in a.velocity_limit) or model.velocity)
+
+
+def has_torque_limit(limits: JointLimits | None) -> bool:
+    return limits is not None and any(np.isfinite(limits.torque))
+
+
+def monitor_limits(scenario: Scenario, limits: JointLimits | None = None) -> MonitorLimits:
+    """What the run monitor checks for this scenario (`safety`, and the torque limits: `limits`,
+    or arm.torque_limit when not given)."""
+    s = scenario.safety
+    limit = limits.torque if has_torque_limit(limits) else tuple(scenario.arm.torque_limit)
     stop_on_torque = bool(limit) and s.torque_limit_action == "fail"
     return MonitorLimits(
         log_period=scenario.metrics.log_period,

@@ -32,14 +32,21 @@ SCENARIOS_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 class ArmConfig:
     """The arm and its task.
 
-    model: model file shipped in ftismc_drake/models (e.g. "two_link.sdf") or a path.
+    model: model file shipped in ftismc_drake/arms/models (e.g. "two_link.sdf"), a model of
+        the example-robot-data package as "example-robot-data:<path under its robots/>" (e.g.
+        "example-robot-data:panda_description/urdf/panda.urdf"), or a path to an SDF or URDF
+        file. URDFs go through the loader of `arms.urdf` (docs/arms.md).
     ee_frame: name of the end-effector frame in the model.
     ee_point: tracked point in that frame, m.
     task_axes: world axes of the task coordinates, e.g. ["x", "z"] for a vertical plane.
     task_origin: world position (m, per task axis) the task coordinates are measured from;
         empty means the initial end-effector position, so x(0) = 0 as in Section 4.
     q0: initial joint angles, rad.  v0: initial joint rates, rad/s (empty means zero).
-    torque_limit: actuator limit per joint, N m (empty means unlimited).
+    torque_limit: actuator limit per joint, N m; empty means the model's own (URDF <limit
+        effort>, SDF <effort>; the shipped SDF arms have none: unlimited). What happens at the
+        limit: safety.torque_limit_action.
+    velocity_limit: joint rate limit per joint, rad/s, against which the summary reports
+        peak_velocity_ratio (not enforced); empty means the model's own (URDF <limit velocity>).
     """
 
     model: str = "two_link.sdf"
@@ -50,6 +57,7 @@ class ArmConfig:
     q0: list[float] = field(default_factory=lambda: [0.5236, 2.0944])
     v0: list[float] = field(default_factory=list)
     torque_limit: list[float] = field(default_factory=list)
+    velocity_limit: list[float] = field(default_factory=list)
 
 
 @dataclass
@@ -161,7 +169,7 @@ class MetricsConfig:
     log_period: float = 1e-3
 
 
-TORQUE_LIMIT_ACTIONS = ("saturate", "fail")
+TORQUE_LIMIT_ACTIONS = ("saturate", "fail", "report")
 
 
 @dataclass
@@ -185,9 +193,11 @@ class SafetyConfig:
     monitor_period: simulated time between two checks, s; rounded up to a multiple of
         metrics.log_period (the log period itself with torque_limit_action "fail"). Between
         checks a non-finite state stops the run where the controller or the integrator meets it.
-    torque_limit_action: with arm.torque_limit set, "saturate" (the actuators clip the commanded
-        torque; the summary reports the fraction of time each joint saturated) or "fail" (the
-        run stops the first time a commanded torque exceeds its limit).
+    torque_limit_action: with a torque limit (arm.torque_limit or the model's), "saturate" (the
+        actuators clip the commanded torque; the summary reports the fraction of time each joint
+        saturated), "fail" (the run stops the first time a commanded torque exceeds its limit) or
+        "report" (nothing clips: the run shows what the controller would ask for, and the
+        summary how far beyond the limits that is).
     """
 
     preflight: bool = True
@@ -249,6 +259,8 @@ class Scenario:
             require_length("arm.task_origin", a.task_origin, d)
         if a.torque_limit:
             require_positive("arm.torque_limit", a.torque_limit)
+        if a.velocity_limit:
+            require_positive("arm.velocity_limit", a.velocity_limit)
         m = self.mismatch
         for name in ("mass_error_percent", "length_error_percent"):
             if not getattr(m, name) > -100.0:

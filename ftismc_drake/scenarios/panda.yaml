@@ -1,0 +1,107 @@
+# A Franka Emika Panda (example-robot-data's URDF, identified inertias, its own joint limits:
+# 87 N m on joints 1-4, 12 N m on joints 5-7) guided by a person: the hand's tool centre point
+# follows a 3-D circle in a tilted plane while a person pushes it with 15 N. Gains: one rule for
+# every arm (docs/arms.md, "Gains"); "choice" marks what was chosen for this arm.
+name: panda
+duration: 20.0                      # s; push 5-14 s, 6 s to recover
+arm:
+  model: "example-robot-data:panda_description/urdf/panda.urdf"
+  ee_frame: panda_hand_tcp          # the tool centre point between the fingers, where a person holds it
+  ee_point: [0.0, 0.0, 0.0]
+  task_axes: [x, y, z]              # 3-D position: redundant by four
+  task_origin: []                   # x measured from the initial TCP position: x(0) = 0
+  q0: [0.0, -0.7853981633974483, 0.0, -2.356194490192345, 0.0, 1.5707963267948966, 0.7853981633974483]   # Franka's "ready" pose
+  v0: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+  torque_limit: []                  # the model's: 87, 87, 87, 87, 12, 12, 12 N m
+  velocity_limit: []                # the model's: 2.175 (joints 1-4), 2.61 (5-7) rad/s
+mismatch:                           # none by default (analysis/mismatch_study.py varies it)
+  mass_error_percent: 0.0
+  length_error_percent: 0.0
+  payload_kg: 0.0
+  payload_point: [0.0, 0.0, 0.0]
+  joint_friction: []
+trajectory:                         # choice: eq 11's circle, r = 0.1 m, in a plane tilted 30 deg
+  center: [0.0, -0.1, 0.0]          # from the vertical; centre - r e1 = x(0): the path starts at
+  radius: 0.1                       # the flange, so the arm is not flung across its workspace at t = 0
+  rate: 0.5
+  phase: 0.0
+  e1: [0.0, 1.0, 0.0]
+  e2: [-0.5, 0.0, 0.8660254037844386]
+human:                              # eq 36 along (2, 1, -2)/3: peak push 15 N forward and down (choice)
+  amplitudes: [5.0, 2.5, -5.0]
+  t_on: 5.0
+  t_off: 14.0
+  ramp: 1.0
+admittance:                         # eq 10, the paper's values on each of the three axes
+  mass: [20.0, 20.0, 20.0]
+  damping: [20.0, 20.0, 20.0]
+  stiffness: [100.0, 100.0, 100.0]
+disturbance:                        # eq 35 with q1 -> shoulder (joint 2), q2 -> elbow (joint 4)
+  enabled: true
+  joints: [1, 3]
+  scale: 1.0
+gains:
+  pid: {kp: 300.0, kd: 400.0, ki: 10.0}          # paper
+  ctc: {kp: 400.0, kd: 40.0}                      # choice: critically damped at 20 rad/s
+  bsp:                                            # paper, plus the erratum-7 band (choice)
+    lambda1: 3.0
+    lambda2: 20.0
+    lambda3: 50.0
+    alpha: 0.7142857142857143                     # 5/7
+    beta: 1.6666666666666667                      # 5/3
+    singularity_band: 1.0e-5                      # m
+  surface:
+    c: 20.0                                       # choice: linear ISMC slope = k1
+    k1: 20.0                                      # paper
+    k2: 50.0                                      # paper
+    alpha: 0.7142857142857143                     # paper (m = 5/7)
+    beta: 1.6666666666666667                      # paper (n = 5/3)
+    k5: 20.0                                      # choice: k5 = k1, as the parameter list suggests
+    k6: 50.0                                      # choice: k6 = k2
+    m: 0.7142857142857143                         # paper
+    n: 1.6666666666666667                         # paper
+    k5_exponent: inverse_m                        # erratum 6
+    singular_floor: 1.0e-9                        # m; only for the singular eq-12 surface
+  reaching:
+    k3: 20.0                                      # paper
+    k4: 50.0                                      # paper
+    p: 0.7142857142857143                         # paper
+    q: 1.6666666666666667                         # paper
+    linear_k: 20.0                                # choice: traditional ISMC, = k3
+  switching:
+    kind: sign                                    # paper (eq 17)
+    rho: 40.0                                     # m/s^2; choice: above max |Psi| = 34.6 measured
+    epsilon: 1.0                                  # m/s^2; choice
+    phi: 0.01                                     # saturation option only
+    st_k1: 15.0                                   # super-twisting option only
+    st_k2: 60.0
+  posture:                                        # choice: null-space posture (docs/arms.md)
+    kp: 20.0                                      # N m/rad, on every joint
+    kd: 0.0                                       # N m s/rad
+    damping_ratio: 1.0                            # damping 2 sqrt(kp M_ii) per joint
+    q_posture: []
+control:
+  mode: discrete                                  # choice: sampled at 1 kHz with zero-order hold
+  rate_hz: 1000.0
+  continuous_switching: saturation                # as paper.yaml
+metrics:
+  settling_band: 1.0e-3                           # m (issue: 1 mm band)
+  rmse_after: 1.0                                 # s
+  log_period: 1.0e-3                              # s
+safety:                                           # as paper.yaml (docs/robustness.md)
+  preflight: true
+  workspace_margin: 0.02                          # m
+  singularity_margin: 0.03                        # m/rad
+  check_period: 0.05                              # s
+  monitor: true
+  monitor_singularity_margin: 0.005               # m/rad
+  monitor_period: 0.01                            # s
+  torque_limit_action: saturate
+simulator:
+  integration_scheme: runge_kutta3
+  max_step_size: 0.01
+  accuracy: 1.0e-6
+  use_error_control: true
+  start_time: 0.0
+  target_realtime_rate: 0.0
+  publish_every_time_step: false
