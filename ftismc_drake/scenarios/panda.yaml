@@ -11,7 +11,7 @@ arm:
   task_axes: [x, y, z]              # 3-D position: redundant by four
   task_origin: []                   # x measured from the initial TCP position: x(0) = 0
   q0: [0.0, -0.7853981633974483, 0.0, -2.356194490192345, 0.0, 1.5707963267948966, 0.7853981633974483]   # Franka's "ready" pose
-  v0: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+  v0: [0.0, -0.107055, 0.0, 0.033483, 0.0, -0.060877, 0.0]   # rad/s; choice: pinv(J(q0)) xdot_d(0), so the arm starts at the path's speed (analysis/arm_limits.py)
   torque_limit: []                  # the model's: 87, 87, 87, 87, 12, 12, 12 N m
   velocity_limit: []                # the model's: 2.175 (joints 1-4), 2.61 (5-7) rad/s
 mismatch:                           # none by default (analysis/mismatch_study.py varies it)
@@ -42,7 +42,7 @@ disturbance:                        # eq 35 with q1 -> shoulder (joint 2), q2 ->
   scale: 1.0
 gains:
   pid: {kp: 300.0, kd: 400.0, ki: 10.0}          # paper
-  ctc: {kp: 400.0, kd: 40.0}                      # choice: critically damped at 20 rad/s
+  ctc: {kp: 400.0, kd: 40.0}                      # rule: kp = w^2, kd = 2 w, critically damped at w = 20 rad/s
   bsp:                                            # paper, plus the erratum-7 band (choice)
     lambda1: 3.0
     lambda2: 20.0
@@ -69,11 +69,11 @@ gains:
     q: 1.6666666666666667                         # paper
     linear_k: 20.0                                # choice: traditional ISMC, = k3
   switching:
-    kind: sign                                    # paper (eq 17)
-    rho: 40.0                                     # m/s^2; choice: above max |Psi| = 34.6 measured
-    epsilon: 1.0                                  # m/s^2; choice
-    phi: 0.01                                     # saturation option only
-    st_k1: 15.0                                   # super-twisting option only
+    kind: saturation                              # choice: sign switching at 1 kHz asks for 1.2-2.7 times the wrist limits (docs/arms.md)
+    rho: 15.0                                     # m/s^2; rule: 1.5 max|Psi| (8.9 measured, analysis/arm_limits.py --rho), rounded up to 5
+    epsilon: 1.0                                  # m/s^2; as seven_link
+    phi: 0.01                                     # m/s; boundary layer, as seven_link
+    st_k1: 15.0                                   # super-twisting option only, as seven_link
     st_k2: 60.0
   posture:                                        # choice: null-space posture (docs/arms.md)
     kp: 20.0                                      # N m/rad, on every joint
@@ -88,7 +88,7 @@ metrics:
   settling_band: 1.0e-3                           # m (issue: 1 mm band)
   rmse_after: 1.0                                 # s
   log_period: 1.0e-3                              # s
-safety:                                           # as paper.yaml (docs/robustness.md)
+safety:                                           # as paper.yaml (docs/robustness.md); the real actuators clip at their limits
   preflight: true
   workspace_margin: 0.02                          # m
   singularity_margin: 0.03                        # m/rad

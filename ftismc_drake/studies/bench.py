@@ -3,8 +3,8 @@
 Each controller runs the scenario through `builder.simulate` (the code path of `ftismc run`,
 monitor included), in continuous mode (error-controlled integration of every state) and in
 discrete mode (laws sampled at control.rate_hz). The anchor is Drake's C++
-`InverseDynamicsController` closed around the same two-link plant, parsed from the same model
-file, in joint space, under the same `SimulatorConfig` and logging the state at the same
+`InverseDynamicsController` closed around the same plant (the scenario's arm; a URDF arm goes
+through the same loader), parsed from the same model file, in joint space, under the same `SimulatorConfig` and logging the state at the same
 period, tracking a joint-space sine of the path's angular rate; a second anchor also applies
 the scenario's push (eq 36) and disturbance (eq 35) with the same systems the controllers' runs
 use, so its ratio isolates what the controller costs. What is compared is the cost
@@ -27,18 +27,16 @@ from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import numpy as np
-from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource, LogVectorOutput, Multiplexer, Sine
 
-from ftismc_drake.station.diagram import add_world, task_selection
+from ftismc_drake.station.diagram import add_world, load_arm, task_selection
 from ftismc_drake.runs.simulate import simulate
 from ftismc_drake.systems.controllers import TABLE1_CONTROLLERS
 from ftismc_drake.systems.controllers.base import MODES
-from ftismc_drake.arms.models import model_path
 from ftismc_drake.station.scenario import Scenario
 
 # Table 1's controllers, plus the nominal BSP and the singular-surface layer (the stiffest).
@@ -83,7 +81,7 @@ def anchor_diagram(
     """
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.0), builder)
-    Parser(plant).AddModels(str(model_path(scenario.arm.model)))
+    load_arm(plant, scenario.arm.model)  # a URDF arm through the same loader as the runs
     plant.Finalize()
     n = plant.num_positions()
     if environment:
