@@ -30,11 +30,11 @@ def main(args: argparse.Namespace) -> int:
     missing = {"t", "x", "x_r", "x_d", "f_e", "u", "tau"} - set(logs)
     if missing:
         raise ValueError(f"{log} lacks the signals {', '.join(sorted(missing))}")
-    title = ""
+    title, s = "", None
     summary = folder / "summary.json"
     if summary.is_file():
         s = json.loads(summary.read_text(encoding="utf-8"))
         title = f"{s.get('controller', '?')} on {s.get('scenario', '?')}"
-    for path in save_run_figures(logs, Path(args.out) if args.out else folder, title=title):
+    for path in save_run_figures(logs, Path(args.out) if args.out else folder, title=title, summary=s):
         print(path)
     return 0

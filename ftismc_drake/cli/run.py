@@ -34,7 +34,7 @@ def main(args: argparse.Namespace) -> int:
     if recorder:
         recorder.write_html(args.animate, scenario, result.logs)
     write_npz(out / "log.npz", result.logs)
-    save_run_figures(result.logs, out, title=f"{name} on {scenario.name}")
+    save_run_figures(result.logs, out, title=f"{name} on {scenario.name}", summary=result.summary)
     # summary.json last: its presence marks a complete output folder. A rerun with the same
     # results leaves it byte-identical; this run's own wall time goes to timing.json.
     write_summary(out / "summary.json", result.summary)

@@ -124,11 +124,44 @@ def sliding_figure(logs: dict[str, np.ndarray], title: str = ""):
     return fig
 
 
-def save_run_figures(logs: dict[str, np.ndarray], out_dir: str | Path, title: str = "") -> list[Path]:
+def _ratio_panel(ax, t, values, limit, label: str, unit: str) -> bool:
+    """values_j / limit_j per joint with a finite limit, against the +-1 lines; False if none has one."""
+    drawn = False
+    for j, lim in enumerate(limit):
+        if lim is None or not np.isfinite(lim):
+            continue
+        _line(ax, t, values[j] / lim, f"C{j}", lw=0.8, label=f"${label}_{{{j + 1}}}$ / {lim:g} {unit}")
+        drawn = True
+    for bound in (-1.0, 1.0):
+        ax.axhline(bound, color="k", ls="--", lw=1.0)
+    return drawn
+
+
+def limits_figure(logs: dict[str, np.ndarray], torque_limit, velocity_limit, title: str = ""):
+    """Each joint's commanded torque (before the actuators clip it) and rate as a fraction of its
+    limit; the dashed lines at +-1 are the limits (None entries: no limit on that joint)."""
+    t = logs["t"]
+    panels = [(logs.get("tau_cmd", logs["tau"]), torque_limit, "\\tau", "N m", "commanded torque / limit"),
+              (logs["v"], velocity_limit, "v", "rad/s", "joint rate / limit")]
+    panels = [p for p in panels if p[1] is not None]
+    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 3.4 * len(panels)), sharex=True, squeeze=False)
+    axes = axes[:, 0]
+    for ax, (values, limit, label, unit, ylabel) in zip(axes, panels):
+        _ratio_panel(ax, t, values, limit, label, unit)
+        ax.set_ylabel(ylabel)
+    return _finish_stacked(fig, axes, title, ncol=2)
+
+
+def save_run_figures(logs: dict[str, np.ndarray], out_dir: str | Path, title: str = "",
+                     summary: dict | None = None) -> list[Path]:
     """Writes the standard figures of a run into out_dir: tracking.png, inputs.png,
-    human_force.png and (for controllers with an ISMC layer) sliding.png; returns their paths."""
+    human_force.png, (for controllers with an ISMC layer) sliding.png and, when the run's
+    `summary` gives joint limits, limits.png; returns their paths."""
     out_dir = Path(out_dir)
     figures = {"tracking": tracking_figure, "inputs": inputs_figure, "human_force": human_figure}
     if "sigma" in logs:
         figures["sliding"] = sliding_figure
+    torque, velocity = (summary or {}).get("torque_limit"), (summary or {}).get("velocity_limit")
+    if torque is not None or velocity is not None:
+        figures["limits"] = lambda logs, title: limits_figure(logs, torque, velocity, title)
     return [save_figure(out_dir / f"{name}.png", draw(logs, title)) for name, draw in figures.items()]

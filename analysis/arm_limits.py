@@ -1,0 +1,184 @@
+"""The Table 1 controllers on real arms (Panda, UR5) at their real joint limits.
+
+Usage:  python analysis/arm_limits.py [--out figures/arms] [--runs results/arm_limits]
+            [--duration T] [--workers N] [--rho] [--v0]
+
+Runs, for scenarios/panda.yaml and ur5.yaml as shipped (discrete 1 kHz, the actuators clip at
+the model's torque limits: safety.torque_limit_action "saturate"):
+  - the six controllers of Table 1 with the shipped switching (saturation);
+  - ismc_bsp and ftismc_bsp with each switching kind: sign (the paper's), saturation and
+    super_twisting.
+Writes OUT/limits.csv and OUT/limits.md: per arm, controller and switching kind, the RMSE of
+|x - x_r| after 1 s, the worst peak_torque_ratio (max |commanded tau_i| / limit_i, before
+clipping) and its joint, the largest saturated fraction, the worst peak_velocity_ratio,
+max |Psi| against rho, and the run's wall time.
+
+--rho: the gain rule's measurement instead: ftismc_bsp with the shipped gains and nothing
+  clipped (torque_limit_action "report"), max |Psi| along the whole run, and the rho of the rule
+  rho = 1.5 max |Psi| rounded up to a multiple of 5 m/s^2, against the shipped rho.
+--v0: the initial joint rates of the rule v0 = pinv(J(q0)) xdot_d(0) (the arm starts at the
+  path's speed), against the shipped arm.v0.
+
+Each run is saved under RUNS/<arm>/<case>/runs/<controller>/ keyed by the scenario's hash, so a
+rerun simulates only what is missing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.yaml import yaml_load_typed
+
+from ftismc_drake.arms.plant import make_model_plant
+from ftismc_drake.runs.io import atomic_write_text
+from ftismc_drake.runs.parallel import run_jobs
+from ftismc_drake.station.diagram import task_selection
+from ftismc_drake.station.scenario import Scenario, dump_scenario, load_scenario
+from ftismc_drake.studies.reproduce import csv_text, load_cached_summary, run_controller, run_dir, scenario_digest
+from ftismc_drake.systems.controllers import TABLE1_CONTROLLERS
+from ftismc_drake.systems.switching import SWITCHING_KINDS
+from ftismc_drake.systems.task_space import TaskKinematics
+
+ARMS = ("panda.yaml", "ur5.yaml")
+SWITCHED = ("ismc_bsp", "ftismc_bsp")
+RHO_MARGIN, RHO_STEP = 1.5, 5.0
+COLUMNS = ("arm", "controller", "switching", "rmse_after_1s", "worst_peak_torque_ratio", "worst_joint",
+           "peak_torque_ratio", "max_saturated_fraction", "worst_peak_velocity_ratio", "max_abs_psi", "rho",
+           "wall_s", "status")
+
+
+def with_overrides(scenario: Scenario, text: str) -> Scenario:
+    return yaml_load_typed(schema=Scenario, data=text, defaults=scenario)
+
+
+def cases(duration: float | None) -> list[tuple[str, str, str, str]]:
+    """(arm, switching, controller, scenario YAML) of every run of the table."""
+    out = []
+    for file in ARMS:
+        s = load_scenario(file)
+        if duration is not None:
+            s = with_overrides(s, f"duration: {float(duration)!r}")
+        shipped = s.gains.switching.kind
+        for name in TABLE1_CONTROLLERS:
+            out.append((s.name, shipped, name, dump_scenario(s)))
+        for kind in SWITCHING_KINDS:
+            if kind == shipped:
+                continue
+            other = with_overrides(s, f"gains: {{switching: {{kind: {kind}}}}}")
+            out += [(s.name, kind, name, dump_scenario(other)) for name in SWITCHED]
+    return out
+
+
+def run_all(todo: list[tuple[str, str, str, str]], runs: Path, workers: int | None) -> list[dict]:
+    summaries: list[dict | None] = []
+    jobs, where = [], []
+    for arm, kind, name, text in todo:
+        folder = run_dir(runs / arm / kind, name)
+        saved = load_cached_summary(folder, scenario_digest(text))
+        summaries.append(saved)
+        if saved is None:
+            jobs.append((text, name, str(folder)))
+            where.append(len(summaries) - 1)
+    print(f"{len(jobs)} runs to do, {len(todo) - len(jobs)} reused", flush=True)
+    start = time.perf_counter()
+
+    def on_done(i: int, summary: dict) -> None:
+        arm, kind, name, _ = todo[where[i]]
+        print(f"[{i + 1}/{len(jobs)}] {arm} {name} ({kind}): {summary['status']}, worst peak_torque_ratio "
+              f"{summary.get('worst_peak_torque_ratio')}, run {summary['wall_s']:.0f} s, "
+              f"elapsed {time.perf_counter() - start:.0f} s", flush=True)
+
+    for k, summary in zip(where, run_jobs(run_controller, jobs, workers=workers, on_done=on_done)):
+        summaries[k] = summary
+    return summaries
+
+
+def row(arm: str, kind: str, name: str, s: dict) -> dict:
+    ratio = s["peak_torque_ratio"]
+    worst = int(np.nanargmax([-1.0 if r is None else r for r in ratio]))
+    velocity = [r for r in s.get("peak_velocity_ratio", []) if r is not None]
+    return {
+        "arm": arm, "controller": name, "switching": kind if name in SWITCHED or name.startswith("ismc_") else "-",
+        "rmse_after_1s": float(np.sqrt(np.sum(np.square(s["rmse_after_1s"])))),
+        "worst_peak_torque_ratio": ratio[worst], "worst_joint": worst + 1,
+        "peak_torque_ratio": " ".join(f"{r:.3f}" for r in ratio),
+        "max_saturated_fraction": max(s["saturated_fraction"]),
+        "worst_peak_velocity_ratio": max(velocity) if velocity else None,
+        "max_abs_psi": max(s["max_abs_psi"]), "rho": s["rho"], "wall_s": s["wall_s"], "status": s["status"],
+    }
+
+
+def markdown(rows: list[dict]) -> str:
+    lines = ["| arm | controller | switching | RMSE of abs(e) after 1 s [m] | worst peak_torque_ratio (joint) "
+             "| max saturated fraction | worst peak_velocity_ratio | max abs(Psi) / rho [m/s^2] | wall [s] | status |",
+             "|" + "---|" * 10]
+    for r in rows:
+        lines.append(
+            f"| {r['arm']} | {r['controller']} | {r['switching']} | {r['rmse_after_1s']:.3e} "
+            f"| {r['worst_peak_torque_ratio']:.3f} ({r['worst_joint']}) | {r['max_saturated_fraction']:.4f} "
+            f"| {r['worst_peak_velocity_ratio']:.3f} | {r['max_abs_psi']:.1f} / {r['rho']:g} | {r['wall_s']:.1f} "
+            f"| {r['status']} |")
+    return "\n".join(lines) + "\n"
+
+
+def measure_rho(runs: Path, workers: int | None, duration: float | None) -> int:
+    todo = []
+    for file in ARMS:
+        s = load_scenario(file)
+        if duration is not None:
+            s = with_overrides(s, f"duration: {float(duration)!r}")
+        todo.append((s.name, "rho", "ftismc_bsp", dump_scenario(with_overrides(s, "safety: {torque_limit_action: report}"))))
+    for (arm, _, _, text), summary in zip(todo, run_all(todo, runs, workers)):
+        psi = max(summary["max_abs_psi"])
+        rule = RHO_STEP * math.ceil(RHO_MARGIN * psi / RHO_STEP)
+        shipped = yaml_load_typed(schema=Scenario, data=text).gains.switching.rho
+        print(f"{arm}: max |Psi| = {psi:.3f} m/s^2 ({', '.join(f'{v:.3f}' for v in summary['max_abs_psi'])} per axis); "
+              f"rule rho = {rule:g}, shipped {shipped:g}{'' if rule == shipped else '  <- differs'}")
+    return 0
+
+
+def initial_rates() -> int:
+    for file in ARMS:
+        s = load_scenario(file)
+        plant = make_model_plant(s.arm.model)
+        kin = TaskKinematics(plant, task_selection(s, plant))
+        t = s.trajectory
+        xdot = t.radius * t.rate * (-math.sin(t.phase) * np.asarray(t.e1) + math.cos(t.phase) * np.asarray(t.e2))
+        v0 = np.linalg.pinv(kin.jacobian(np.asarray(s.arm.q0))) @ xdot
+        print(f"{s.name}: v0 = {[round(float(v), 6) for v in v0]} rad/s (shipped {s.arm.v0})")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", default="figures/arms")
+    p.add_argument("--runs", default="results/arm_limits")
+    p.add_argument("--duration", type=float, default=None, help="simulated seconds (default: each scenario's)")
+    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--rho", action="store_true", help="measure max |Psi| and print the rule's rho")
+    p.add_argument("--v0", action="store_true", help="print the rule's initial joint rates")
+    args = p.parse_args(argv)
+    runs = Path(args.runs)
+    if args.v0:
+        return initial_rates()
+    if args.rho:
+        return measure_rho(runs, args.workers, args.duration)
+    start = time.perf_counter()
+    todo = cases(args.duration)
+    summaries = run_all(todo, runs, args.workers)
+    rows = [row(arm, kind, name, s) for (arm, kind, name, _), s in zip(todo, summaries)]
+    out = Path(args.out)
+    atomic_write_text(out / "limits.csv", csv_text(COLUMNS, rows))
+    atomic_write_text(out / "limits.md", markdown(rows))
+    print(markdown(rows))
+    print(f"wrote {out}/limits.csv, limits.md in {time.perf_counter() - start:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
