@@ -2,6 +2,10 @@
 
 Usage:  python analysis/mismatch_study.py [--scenario seven_link.yaml] [--out results/mismatch]
             [--duration T] [--workers N] [--skip-arms] [--skip-mismatch]
+            [--arms three_link.yaml,seven_link.yaml] [--kinds payload,mass,length,friction]
+
+Any scenario works, an SDF or a URDF arm (e.g. --scenario panda.yaml: the mass and length
+errors of a URDF model are applied by the loader, `arms.urdf.prepare_urdf`).
 
 Part 1, arms: the six controllers of Table 1 on scenarios/three_link.yaml and seven_link.yaml as
   shipped. Writes DIR/arms.csv and DIR/arms.md.
@@ -93,15 +97,16 @@ def with_duration(scenario: Scenario, duration: float | None) -> Scenario:
     return yaml_load_typed(schema=Scenario, data=f"duration: {float(duration)!r}", defaults=scenario)
 
 
-def arm_cases(out: Path, duration: float | None) -> list[Case]:
+def arm_cases(out: Path, duration: float | None, arms: tuple[str, ...] = ARMS) -> list[Case]:
     cases = []
-    for file in ARMS:
+    for file in arms:
         s = with_duration(load_scenario(file), duration)
         cases.append(Case(f"arm={s.name}", out / "arms" / s.name, dump_scenario(s), TABLE1_CONTROLLERS))
     return cases
 
 
-def mismatch_cases(base: Scenario, out: Path) -> tuple[list[Case], dict[str, tuple[str, float]]]:
+def mismatch_cases(base: Scenario, out: Path, kinds: tuple[Kind, ...] = KINDS
+                   ) -> tuple[list[Case], dict[str, tuple[str, float]]]:
     """The baseline and one case per (kind, size); also each case's (kind, size)."""
     plant = make_model_plant(base.arm.model)
     ctx = plant.CreateDefaultContext()
@@ -109,7 +114,7 @@ def mismatch_cases(base: Scenario, out: Path) -> tuple[list[Case], dict[str, tup
     arm_mass, inertia = moving_mass(plant), np.diag(plant.CalcMassMatrix(ctx))
     cases = [Case("none=0", out / "mismatch" / "none", dump_scenario(base), MISMATCH_CONTROLLERS)]
     labels = {"none=0": ("none", 0.0)}
-    for kind in KINDS:
+    for kind in kinds:
         for size in kind.sizes:
             key = f"{kind.name}={size:g}"
             s = yaml_load_typed(schema=Scenario, data=kind.override(size, arm_mass, inertia), defaults=base)
@@ -276,20 +281,24 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=None)
     p.add_argument("--skip-arms", action="store_true", help="only the mismatch study")
     p.add_argument("--skip-mismatch", action="store_true", help="only the arms table")
+    p.add_argument("--arms", default=",".join(ARMS), help="comma-separated scenarios of the arms table")
+    p.add_argument("--kinds", default=",".join(k.name for k in KINDS), help="comma-separated kinds of mismatch")
     args = p.parse_args(argv)
+    arms = tuple(a.strip() for a in args.arms.split(",") if a.strip())
+    kinds = tuple(k for k in KINDS if k.name in {n.strip() for n in args.kinds.split(",")})
     start = time.perf_counter()
     out = Path(args.out)
     base = with_duration(load_scenario(args.scenario), args.duration)
-    cases: list[Case] = [] if args.skip_arms else arm_cases(out, args.duration)
+    cases: list[Case] = [] if args.skip_arms else arm_cases(out, args.duration, arms)
     labels: dict[str, tuple[str, float]] = {}
     if not args.skip_mismatch:
-        more, labels = mismatch_cases(base, out)
+        more, labels = mismatch_cases(base, out, kinds)
         cases += more
     found = run_cases(cases, args.workers, start)
 
     if not args.skip_arms:
         rows = []
-        for case in cases[: len(ARMS)]:
+        for case in cases[: len(arms)]:
             for name in TABLE1_CONTROLLERS:
                 rows.append({"arm": case.key.split("=", 1)[1], "controller": name,
                              **summary_row(found[case.key][name][1])})
