@@ -1,6 +1,6 @@
 """The Table 1 controllers on real arms (Panda, UR5) at their real joint limits.
 
-Usage:  python analysis/arm_limits.py [--out figures/arms] [--runs results/arm_limits]
+Usage:  python analysis/arm_limits.py [--out docs/figures/arms] [--runs results/arm_limits]
             [--duration T] [--workers N] [--rho] [--v0]
 
 Runs, for scenarios/panda.yaml and ur5.yaml as shipped (discrete 1 kHz, the actuators clip at
@@ -39,7 +39,13 @@ from ftismc_drake.runs.io import atomic_write_text
 from ftismc_drake.runs.parallel import run_jobs
 from ftismc_drake.station.diagram import task_selection
 from ftismc_drake.station.scenario import Scenario, dump_scenario, load_scenario
-from ftismc_drake.studies.reproduce import csv_text, load_cached_summary, run_controller, run_dir, scenario_digest
+from ftismc_drake.studies.reproduce import (
+    csv_text,
+    load_cached_summary,
+    run_controller,
+    run_dir,
+    scenario_digest,
+)
 from ftismc_drake.systems.controllers import TABLE1_CONTROLLERS
 from ftismc_drake.systems.switching import SWITCHING_KINDS
 from ftismc_drake.systems.task_space import TaskKinematics
@@ -114,9 +120,9 @@ def row(arm: str, kind: str, name: str, s: dict) -> dict:
 
 
 def markdown(rows: list[dict]) -> str:
-    lines = ["| arm | controller | switching | RMSE of abs(e) after 1 s [m] | worst peak_torque_ratio (joint) "
-             "| max saturated fraction | worst peak_velocity_ratio | max abs(Psi) / rho [m/s^2] | wall [s] | status |",
-             "|" + "---|" * 10]
+    head = ("| arm | controller | switching | RMSE of abs(e) after 1 s [m] | worst peak_torque_ratio (joint) "
+            "| max saturated fraction | worst peak_velocity_ratio | max abs(Psi) / rho [m/s^2] | wall [s] | status |")
+    lines = [head, "|" + "---|" * 10]
     for r in rows:
         lines.append(
             f"| {r['arm']} | {r['controller']} | {r['switching']} | {r['rmse_after_1s']:.3e} "
@@ -156,7 +162,7 @@ def initial_rates() -> int:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--out", default="figures/arms")
+    p.add_argument("--out", default="docs/figures/arms")
     p.add_argument("--runs", default="results/arm_limits")
     p.add_argument("--duration", type=float, default=None, help="simulated seconds (default: each scenario's)")
     p.add_argument("--workers", type=int, default=None)

@@ -9,7 +9,11 @@ import pinocchio as pin
 import pytest
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.plant import (
+    AddMultibodyPlant,
+    MultibodyPlant,
+    MultibodyPlantConfig,
+)
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import DiagramBuilder
 
@@ -140,7 +144,7 @@ def test_stl_collision_meshes_are_dropped_and_reported(tmp_path):
     path = write(tmp_path, arm_urdf(stl=True))
     with pytest.raises(Exception, match="stl"):  # the case: SceneGraph refuses the STL hull
         with_scene_graph(lambda plant: Parser(plant).AddModels(str(path)))
-    plant, scene_graph, report = with_scene_graph(lambda plant: add_urdf(plant, path))
+    plant, _scene_graph, report = with_scene_graph(lambda plant: add_urdf(plant, path))
     assert report.dropped_collisions == ["base: part.stl", "l1: part.stl", "l2: part.stl"]
     assert "3 collision geometries dropped (3 STL" in " ".join(report.notes())
     assert plant.num_positions() == 2
@@ -158,8 +162,8 @@ def test_a_massless_link_with_inertia_stays_massless(tmp_path):
     # The gravity torque is the two links' alone, as the file's masses say.
     ctx = plant.CreateDefaultContext()
     plant.SetPositions(ctx, [0.0, 0.5])
-    expected = -1.5 * 9.81 * 0.15 * math.sin(0.5)  # l2's centre of mass, 0.15 m up its axis
-    assert plant.CalcGravityGeneralizedForces(ctx)[1] == pytest.approx(-expected)
+    # l2's centre of mass is 0.15 m up its axis; Drake's 1 kg at the tip (0.3 m) would more than double it.
+    assert plant.CalcGravityGeneralizedForces(ctx)[1] == pytest.approx(1.5 * 9.81 * 0.15 * math.sin(0.5))
 
 
 def test_package_uris_are_found_by_folder_name_whatever_package_xml_says(tmp_path):
@@ -170,7 +174,7 @@ def test_package_uris_are_found_by_folder_name_whatever_package_xml_says(tmp_pat
     path = write(root / "urdf", arm_urdf(mesh_uri="package://my_arm/meshes/part.obj"))
     with pytest.raises(Exception, match="my_arm"):  # the case: Drake does not know the name
         with_scene_graph(lambda plant: Parser(plant).AddModels(str(path)))
-    plant, scene_graph, report = with_scene_graph(lambda plant: add_urdf(plant, path))
+    _plant, scene_graph, report = with_scene_graph(lambda plant: add_urdf(plant, path))
     assert report.packages == {"my_arm": str(root)}
     assert scene_graph.model_inspector().num_geometries() == 2  # both visuals, from that folder
 
@@ -264,7 +268,7 @@ def test_drake_dynamics_agree_with_pinocchio_on_the_same_file(scenario_file):
         }
         for key, (drake, pinocchio) in pairs.items():
             worst[key] = max(worst[key], np.max(np.abs(drake - pinocchio)) / max(1.0, np.max(np.abs(pinocchio))))
-    # Measured: at most 2.1e-14 (Panda's C v), every other quantity below 2e-15.
+    # Measured: at most 1.5e-14 (C v of the UR5), M, g and J below 1.3e-15 on both arms.
     assert max(worst.values()) < 1e-12, worst
 
 
