@@ -11,7 +11,7 @@ the model's torque limits: safety.torque_limit_action "saturate"):
 Writes OUT/limits.csv and OUT/limits.md: per arm, controller and switching kind, the RMSE of
 |x - x_r| after 1 s, the worst peak_torque_ratio (max |commanded tau_i| / limit_i, before
 clipping) and its joint, the largest saturated fraction, the worst peak_velocity_ratio,
-max |Psi| against rho, and the run's wall time.
+max |Psi| against rho, and the run's wall and CPU time.
 
 --rho: the gain rule's measurement instead: ftismc_bsp with the shipped gains and nothing
   clipped (torque_limit_action "report"), max |Psi| along the whole run, and the rho of the rule
@@ -55,7 +55,7 @@ SWITCHED = ("ismc_bsp", "ftismc_bsp")
 RHO_MARGIN, RHO_STEP = 1.5, 5.0
 COLUMNS = ("arm", "controller", "switching", "rmse_after_1s", "worst_peak_torque_ratio", "worst_joint",
            "peak_torque_ratio", "max_saturated_fraction", "worst_peak_velocity_ratio", "max_abs_psi", "rho",
-           "wall_s", "status")
+           "wall_s", "cpu_s", "status")
 
 
 def with_overrides(scenario: Scenario, text: str) -> Scenario:
@@ -115,20 +115,21 @@ def row(arm: str, kind: str, name: str, s: dict) -> dict:
         "peak_torque_ratio": " ".join(f"{r:.3f}" for r in ratio),
         "max_saturated_fraction": max(s["saturated_fraction"]),
         "worst_peak_velocity_ratio": max(velocity) if velocity else None,
-        "max_abs_psi": max(s["max_abs_psi"]), "rho": s["rho"], "wall_s": s["wall_s"], "status": s["status"],
+        "max_abs_psi": max(s["max_abs_psi"]), "rho": s["rho"], "wall_s": s["wall_s"],
+        "cpu_s": s["cpu_s"], "status": s["status"],
     }
 
 
 def markdown(rows: list[dict]) -> str:
     head = ("| arm | controller | switching | RMSE of abs(e) after 1 s [m] | worst peak_torque_ratio (joint) "
-            "| max saturated fraction | worst peak_velocity_ratio | max abs(Psi) / rho [m/s^2] | wall [s] | status |")
-    lines = [head, "|" + "---|" * 10]
+            "| max saturated fraction | worst peak_velocity_ratio | max abs(Psi) / rho [m/s^2] | wall [s] | CPU [s] | status |")
+    lines = [head, "|" + "---|" * 11]
     for r in rows:
         lines.append(
             f"| {r['arm']} | {r['controller']} | {r['switching']} | {r['rmse_after_1s']:.3e} "
             f"| {r['worst_peak_torque_ratio']:.3f} ({r['worst_joint']}) | {r['max_saturated_fraction']:.4f} "
             f"| {r['worst_peak_velocity_ratio']:.3f} | {r['max_abs_psi']:.1f} / {r['rho']:g} | {r['wall_s']:.1f} "
-            f"| {r['status']} |")
+            f"| {r['cpu_s']:.1f} | {r['status']} |")
     return "\n".join(lines) + "\n"
 
 

@@ -250,10 +250,11 @@ def mismatch_figure(rows: list[dict], scenario_name: str):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(2, len(KINDS), figsize=(4.6 * len(KINDS), 8.0), sharey=True, squeeze=False)
+    kinds = [k for k in KINDS if any(r["kind"] == k.name for r in rows)]
+    fig, axes = plt.subplots(2, len(kinds), figsize=(4.6 * len(kinds), 8.0), sharey=True, squeeze=False)
     base = {r["controller"]: r for r in rows if r["kind"] == "none"}
     for row, (metric, window) in enumerate(ROWS_OF_FIGURE):
-        for ax, kind in zip(axes[row], KINDS):
+        for ax, kind in zip(axes[row], kinds):
             sizes = sorted({0.0, *kind.sizes})
             for k, name in enumerate(MISMATCH_CONTROLLERS):
                 pick = {r["size"]: r for r in rows if r["kind"] == kind.name and r["controller"] == name}
@@ -267,7 +268,9 @@ def mismatch_figure(rows: list[dict], scenario_name: str):
             ax.grid(alpha=0.3, which="both")
         axes[row, 0].set_ylabel(f"RMSE of |x - x_r| {window} [m]")
     axes[0, 0].legend(fontsize=8)
-    axes[0, 2].legend(fontsize=7)
+    for col, kind in enumerate(kinds):
+        if kind.name == "length":
+            axes[0, col].legend(fontsize=7)
     fig.suptitle(f"Tracking error against model mismatch ({scenario_name}, gains unchanged)")
     fig.tight_layout()
     return fig

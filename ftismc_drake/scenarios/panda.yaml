@@ -69,10 +69,10 @@ gains:
     q: 1.6666666666666667                         # paper
     linear_k: 20.0                                # choice: traditional ISMC, = k3
   switching:
-    kind: saturation                              # choice: sign switching at 1 kHz asks for 1.2-2.7 times the wrist limits (docs/arms.md)
+    kind: saturation                              # choice: sign at 1 kHz asks the Panda for up to 1.29 times a joint limit (docs/arms.md)
     rho: 15.0                                     # m/s^2; rule: 1.5 max|Psi| (8.9 measured, analysis/arm_limits.py --rho), rounded up to 5
     epsilon: 1.0                                  # m/s^2; as seven_link
-    phi: 0.01                                     # m/s; boundary layer, as seven_link
+    phi: 0.01                                     # m/s; boundary layer, as seven_link (not tuned; 0.001 tracks better at the same torque)
     st_k1: 15.0                                   # super-twisting option only, as seven_link
     st_k2: 60.0
   posture:                                        # choice: null-space posture (docs/arms.md)
