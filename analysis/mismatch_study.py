@@ -2,6 +2,10 @@
 
 Usage:  python analysis/mismatch_study.py [--scenario seven_link.yaml] [--out results/mismatch]
             [--duration T] [--workers N] [--skip-arms] [--skip-mismatch]
+            [--arms three_link.yaml,seven_link.yaml] [--kinds payload,mass,length,friction]
+
+Any scenario works, an SDF or a URDF arm (e.g. --scenario panda.yaml: the mass and length
+errors of a URDF model are applied by the loader, `arms.urdf.prepare_urdf`).
 
 Part 1, arms: the six controllers of Table 1 on scenarios/three_link.yaml and seven_link.yaml as
   shipped. Writes DIR/arms.csv and DIR/arms.md.
@@ -89,15 +93,16 @@ KINDS = (
 Case = namedtuple("Case", "key folder text controllers")
 
 
-def arm_cases(out: Path, duration: float | None) -> list[Case]:
+def arm_cases(out: Path, duration: float | None, arms: tuple[str, ...] = ARMS) -> list[Case]:
     cases = []
-    for file in ARMS:
+    for file in arms:
         s = load_scenario(file, duration=duration)
         cases.append(Case(f"arm={s.name}", out / "arms" / s.name, dump_scenario(s), TABLE1_CONTROLLERS))
     return cases
 
 
-def mismatch_cases(base: Scenario, out: Path) -> tuple[list[Case], dict[str, tuple[str, float]]]:
+def mismatch_cases(base: Scenario, out: Path, kinds: tuple[Kind, ...] = KINDS
+                   ) -> tuple[list[Case], dict[str, tuple[str, float]]]:
     """The baseline and one case per (kind, size); also each case's (kind, size)."""
     plant = make_model_plant(base.arm.model)
     ctx = plant.CreateDefaultContext()
@@ -105,7 +110,7 @@ def mismatch_cases(base: Scenario, out: Path) -> tuple[list[Case], dict[str, tup
     arm_mass, inertia = moving_mass(plant), np.diag(plant.CalcMassMatrix(ctx))
     cases = [Case("none=0", out / "mismatch" / "none", dump_scenario(base), MISMATCH_CONTROLLERS)]
     labels = {"none=0": ("none", 0.0)}
-    for kind in KINDS:
+    for kind in kinds:
         for size in kind.sizes:
             key = f"{kind.name}={size:g}"
             s = apply_overrides(base, kind.override(size, arm_mass, inertia), source=f"mismatch {key}")
@@ -212,10 +217,11 @@ def mismatch_figure(rows: list[dict], scenario_name: str):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(2, len(KINDS), figsize=(4.6 * len(KINDS), 8.0), sharey=True, squeeze=False)
+    kinds = [k for k in KINDS if any(r["kind"] == k.name for r in rows)]
+    fig, axes = plt.subplots(2, len(kinds), figsize=(4.6 * len(kinds), 8.0), sharey=True, squeeze=False)
     base = {r["controller"]: r for r in rows if r["kind"] == "none"}
     for row, (metric, window) in enumerate(ROWS_OF_FIGURE):
-        for ax, kind in zip(axes[row], KINDS):
+        for ax, kind in zip(axes[row], kinds):
             sizes = sorted({0.0, *kind.sizes})
             for k, name in enumerate(MISMATCH_CONTROLLERS):
                 pick = {r["size"]: r for r in rows if r["kind"] == kind.name and r["controller"] == name}
@@ -229,7 +235,9 @@ def mismatch_figure(rows: list[dict], scenario_name: str):
             ax.grid(alpha=0.3, which="both")
         axes[row, 0].set_ylabel(f"RMSE of |x - x_r| {window} [m]")
     axes[0, 0].legend(fontsize=8)
-    axes[0, 2].legend(fontsize=7)
+    for col, kind in enumerate(kinds):
+        if kind.name == "length":
+            axes[0, col].legend(fontsize=7)
     fig.suptitle(f"Tracking error against model mismatch ({scenario_name}, gains unchanged)")
     fig.tight_layout()
     return fig
@@ -243,20 +251,24 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=None)
     p.add_argument("--skip-arms", action="store_true", help="only the mismatch study")
     p.add_argument("--skip-mismatch", action="store_true", help="only the arms table")
+    p.add_argument("--arms", default=",".join(ARMS), help="comma-separated scenarios of the arms table")
+    p.add_argument("--kinds", default=",".join(k.name for k in KINDS), help="comma-separated kinds of mismatch")
     args = p.parse_args(argv)
+    arms = tuple(a.strip() for a in args.arms.split(",") if a.strip())
+    kinds = tuple(k for k in KINDS if k.name in {n.strip() for n in args.kinds.split(",")})
     start = time.perf_counter()
     out = Path(args.out)
     base = load_scenario(args.scenario, duration=args.duration)
-    cases: list[Case] = [] if args.skip_arms else arm_cases(out, args.duration)
+    cases: list[Case] = [] if args.skip_arms else arm_cases(out, args.duration, arms)
     labels: dict[str, tuple[str, float]] = {}
     if not args.skip_mismatch:
-        more, labels = mismatch_cases(base, out)
+        more, labels = mismatch_cases(base, out, kinds)
         cases += more
     found = run_cases(cases, args.workers)
 
     if not args.skip_arms:
         rows = []
-        for case in cases[: len(ARMS)]:
+        for case in cases[: len(arms)]:
             for name in TABLE1_CONTROLLERS:
                 rows.append({"arm": case.key.split("=", 1)[1], "controller": name,
                              **summary_row(found[case.key][name].summary)})

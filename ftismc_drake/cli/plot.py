@@ -21,11 +21,11 @@ def main(args: argparse.Namespace) -> int:
     if not log.is_file():
         raise FileNotFoundError(f"no log.npz in {folder} (write one with `ftismc run --out {folder}`)")
     logs = RunLog.load(log)
-    title = ""
+    title, s = "", None
     summary = folder / "summary.json"
     if summary.is_file():
         s = json.loads(summary.read_text(encoding="utf-8"))
         title = f"{s.get('controller', '?')} on {s.get('scenario', '?')}"
-    for path in save_run_figures(logs, Path(args.out) if args.out else folder, title=title):
+    for path in save_run_figures(logs, Path(args.out) if args.out else folder, title=title, summary=s):
         print(path)
     return 0

@@ -41,7 +41,7 @@ def main(args: argparse.Namespace) -> int:
     out = Path(args.out or Path("results") / scenario.name / name)
     if recorder:
         recorder.write_html(args.animate, scenario, result.logs)
-    save_run_figures(result.logs, out, title=f"{name} on {scenario.name}")
+    save_run_figures(result.logs, out, title=f"{name} on {scenario.name}", summary=result.summary)
     # The folder is a run of the store: summary.json last marks it complete. A rerun with the
     # same results leaves it byte-identical; this run's own wall time goes to timing.json.
     store.save(out, result.logs, result.summary, store.run_key(dump_scenario(scenario), name))
@@ -53,4 +53,20 @@ def main(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return 1
     print(f"{name}: rmse {vector_text(s['rmse'], '.3e')} m, settling {s['settling_time']} s, wall {s['wall_s']} s -> {out}")
+    if s.get("torque_limit") is not None or "peak_velocity_ratio" in s:
+        print(limits_line(s))
     return 0
+
+
+def limits_line(s: dict) -> str:
+    """The run against the joint limits, one line: per joint peak ratios and saturated fraction."""
+    def fmt(values):
+        return "[" + ", ".join("-" if v is None else f"{v:.2f}" for v in values) + "]"
+    parts = []
+    if s.get("torque_limit") is not None:
+        parts.append(f"peak_torque_ratio {fmt(s['peak_torque_ratio'])}")
+        parts.append(f"saturated_fraction {fmt(s['saturated_fraction'])} ({s['torque_limit_action']})")
+    if "peak_velocity_ratio" in s:
+        parts.append(f"peak_velocity_ratio {fmt(s['peak_velocity_ratio'])}")
+    within = s.get("torque_within_limits", True) and s.get("velocity_within_limits", True)
+    return "limits: " + ", ".join(parts) + (" - within the limits" if within else " - BEYOND the limits")
