@@ -104,4 +104,3 @@ simulator:
   use_error_control: true
   start_time: 0.0
   target_realtime_rate: 0.0
-  publish_every_time_step: false
