@@ -91,7 +91,9 @@ def add_world(builder: DiagramBuilder, scenario: Scenario, plant: MultibodyPlant
     if scenario.disturbance.enabled:
         d = scenario.disturbance
         dist = builder.AddNamedSystem(
-            "lumped_disturbance", LumpedDisturbance(plant.num_velocities(), d.joints, d.scale)
+            "lumped_disturbance",
+            LumpedDisturbance(plant.num_velocities(), d.joints, d.scale,
+                              [(p.start, p.end, p.torque) for p in d.pulses]),
         )
         builder.Connect(plant.get_state_output_port(), dist.get_input_port())
         builder.Connect(dist.get_output_port(), plant.get_applied_generalized_force_input_port())
@@ -166,7 +168,8 @@ def build_diagram(
     gains = effective_gains(scenario)
     if isinstance(controller, str):
         name = controller
-        ctrl = make_controller(name, gains, model_plant, model_task, execution, q_posture)
+        ctrl = make_controller(name, gains, model_plant, model_task, execution, q_posture,
+                               capture_s0=scenario.control.capture_s0)
     else:
         ctrl = controller(gains, model_plant, model_task, execution, q_posture)
         name = ctrl.get_name()

@@ -110,15 +110,33 @@ class AdmittanceConfig:
 
 
 @dataclass
+class PulseConfig:
+    """A rectangular torque pulse added to F(q) of eq 35 (beyond the paper).
+
+    start, end: the pulse acts for start <= t < end, s.
+    torque: added to F on each disturbed joint, in the order of disturbance.joints, N m (F
+        stands on the left of eq 1, so the arm receives -torque).
+    """
+
+    start: float = 0.0
+    end: float = 0.0
+    torque: list[float] = field(default_factory=lambda: [0.0, 0.0])
+
+
+@dataclass
 class DisturbanceConfig:
     """The lumped disturbance F(q) of eq 35 on two joints of the simulated arm.
 
     enabled: apply it.  joints: the two joint indices (q1, q2 of eq 35).  scale: multiplier.
+    pulses: torque pulses added to scale * F(q) (beyond the paper: large enough, they push
+        |Psi| beyond rho for a while, so Assumption 1 fails and sigma leaves zero); empty by
+        default. Needs enabled (use scale: 0 for the pulses alone).
     """
 
     enabled: bool = True
     joints: list[int] = field(default_factory=lambda: [0, 1])
     scale: float = 1.0
+    pulses: list[PulseConfig] = field(default_factory=list)
 
 
 @dataclass
@@ -134,11 +152,17 @@ class ControlConfig:
         error-controlled integrator cannot step across a discontinuity that the sliding variable
         crosses continuously, so "sign" in continuous mode shrinks the step to the integrator's
         floor and a 30 s run takes hours; discrete mode simulates sign faithfully.
+    capture_s0: the sliding-mode layer subtracts s(0), captured at t = 0, so sigma(0) = 0 and
+        there is no reaching phase (eq 14 / eq 25, the paper). false (beyond the paper): s(0) is
+        not subtracted, sigma(0) = s(e(0), edot(0)), and the reaching law of eq 17 must bring
+        sigma to zero first (the phase Theorem 1/2's T_r bounds). Ignored by controllers
+        without a layer and by controller factories.
     """
 
     mode: str = "discrete"
     rate_hz: float = 1000.0
     continuous_switching: str = "saturation"
+    capture_s0: bool = True
 
     def switching_kind(self, configured: str) -> str:
         """The switching function actually simulated for a configured gains.switching.kind."""
@@ -272,6 +296,17 @@ class Scenario:
             require_length(f"admittance.{name}", value, d)
             require_positive(f"admittance.{name}", value)
         require_length("disturbance.joints", self.disturbance.joints, 2)
+        for k, pulse in enumerate(self.disturbance.pulses):
+            name = f"disturbance.pulses[{k}]"
+            if not self.disturbance.enabled:
+                raise ConfigError("disturbance.pulses", "needs disturbance.enabled: true (use scale: 0 for pulses alone)")
+            require_finite(f"{name}.start", [pulse.start])
+            require_finite(f"{name}.end", [pulse.end])
+            require_nonnegative(f"{name}.start", pulse.start)
+            if not pulse.end > pulse.start:
+                raise ConfigError(f"{name}.end", f"must be > start = {pulse.start}, got {pulse.end}")
+            require_length(f"{name}.torque", pulse.torque, 2)
+            require_finite(f"{name}.torque", pulse.torque)
         require_choice("control.mode", self.control.mode, MODES)
         require_choice("control.continuous_switching", self.control.continuous_switching, ("saturation", "sign"))
         require_positive("control.rate_hz", self.control.rate_hz)

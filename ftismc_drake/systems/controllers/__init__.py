@@ -65,9 +65,10 @@ def make_nominal(name: str, gains: Gains, d: int, n: int, execution: Execution) 
     raise ValueError(f"unknown nominal controller {name!r}; valid: {', '.join(NOMINALS)}")
 
 
-def make_layer(layer: str, gains: Gains, d: int, n: int, execution: Execution) -> IntegralSlidingModeLayer:
+def make_layer(layer: str, gains: Gains, d: int, n: int, execution: Execution,
+               capture_s0: bool = True) -> IntegralSlidingModeLayer:
     return IntegralSlidingModeLayer(
-        LAYERS[layer], gains.surface, gains.reaching, gains.switching, d, n, execution
+        LAYERS[layer], gains.surface, gains.reaching, gains.switching, d, n, execution, capture_s0
     )
 
 
@@ -141,12 +142,14 @@ def make_controller(
     task: TaskSelection,
     execution: Execution,
     q_posture,
+    capture_s0: bool = True,
 ) -> Diagram:
-    """The controller diagram for a registered name, e.g. make_controller("ftismc_bsp", ...)."""
+    """The controller diagram for a registered name, e.g. make_controller("ftismc_bsp", ...).
+    capture_s0: passed to the sliding-mode layer, if the name has one."""
     layer_name, nominal_name = split_name(name)
     d, n = task.dim, model_plant.num_velocities()
     nominal = make_nominal(nominal_name, gains, d, n, execution)
-    layer = make_layer(layer_name, gains, d, n, execution) if layer_name else None
+    layer = make_layer(layer_name, gains, d, n, execution, capture_s0) if layer_name else None
     return build_controller(nominal, layer, model_plant, task, gains.posture, q_posture, execution, name)
 
 

@@ -7,7 +7,9 @@ system with a `task_force` output of the right size) can sit under it unchanged.
     sigma_dot = T1 (Xi u_s + Psi)                                                    (eq 16, 27)
     u_s = Xi^-1 (-(rho + eps) sw(sigma) - reach(sigma))                              (eq 17)
 
-s(0) is a discrete state of the context, captured by an initialization event.
+s(0) is a discrete state of the context, captured by an initialization event. With
+`capture_s0=False` (scenario `control.capture_s0: false`, beyond the paper) s(0) stays 0, so
+sigma(0) = s(e(0), edot(0)) and the reaching law of eq 17 has a reaching phase to act on.
 """
 
 
@@ -105,7 +107,9 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
              `integrand` (z_dot).
     State:   z (d) [and w (d) for super-twisting], integrated by the Drake integrator that
              `build_controller` attaches to `integral`/`integrand`; s(0) (d) as a discrete state
-             of this system, set at initialization.
+             of this system, set at initialization (or left at 0 with capture_s0=False).
+    capture_s0: subtract s(0) (eq 14 / eq 25: sigma(0) = 0, no reaching phase); False keeps
+        s(0) = 0, so sigma(0) = s(e(0), edot(0)).
     """
 
     def __init__(
@@ -117,8 +121,10 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
         task_dim: int,
         num_velocities: int,
         execution: Execution,
+        capture_s0: bool = True,
     ):
         super().__init__(task_dim, num_velocities, execution)
+        self.capture_s0 = bool(capture_s0)
         self.surface_kind = surface
         self._surface = make_surface(surface, surface_gains)
         self.reaching, self.switching = reaching, switching
@@ -127,7 +133,8 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
         d = task_dim
         self._u0_port = self.DeclareVectorInputPort("nominal_task_force", d)
         self._s0_group = self.DeclareDiscreteState(d)
-        self.DeclareInitializationDiscreteUpdateEvent(self._capture_s0)
+        if self.capture_s0:
+            self.DeclareInitializationDiscreteUpdateEvent(self._capture_s0)
         self._declare_integral(2 * d if self._sta else d)
         deps = (self._input_tickets() | self._integral_tickets()
                 | {self._u0_port.ticket(), self.discrete_state_ticket(self._s0_group)})
@@ -168,7 +175,7 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
         return context.get_discrete_state(self._s0_group).value()
 
     def sigma(self, context: Context) -> np.ndarray:
-        """sigma = s - s(0) - z (eq 14 / eq 25); zero at t = 0 by construction."""
+        """sigma = s - s(0) - z (eq 14 / eq 25); zero at t = 0 when s(0) is captured."""
         return self._eval_terms(context).sigma
 
     def _calc_terms(self, context: Context, value: AbstractValue) -> None:
