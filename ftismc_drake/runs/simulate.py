@@ -9,7 +9,7 @@ import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from ftismc_drake.runs.metrics import saturated_fraction, tracking_summary
-from ftismc_drake.runs.uncertainty import lumped_uncertainty
+from ftismc_drake.runs.uncertainty import uncertainty_and_residual
 from ftismc_drake.station import preflight
 from ftismc_drake.station.diagram import (
     BeforeBuild,
@@ -124,11 +124,15 @@ def torque_saturation(scenario: Scenario, logs: dict[str, np.ndarray]) -> dict:
 
 
 def assumption1(scenario: Scenario, built: BuiltDiagram, logs: dict[str, np.ndarray]) -> dict:
-    """max_t |Psi_i(t)| along the run against rho (Assumption 1, eq 6)."""
-    _, psi = lumped_uncertainty(built, logs)
+    """max_t |Psi_i(t)| along the run against rho (Assumption 1, eq 6), Psi from the applied
+    torque (uncertainty.py); max_abs_psi_held_u is the former measure from the held task force,
+    which adds the Jacobian's drift within a sample in discrete mode."""
+    _, psi, held = uncertainty_and_residual(built, logs)
     peak = [float(v) for v in np.max(np.abs(psi), axis=1)] if psi.size else []
+    peak_held = [float(v) for v in np.max(np.abs(held), axis=1)] if held.size else []
     rho = float(scenario.gains.switching.rho)
-    return {"max_abs_psi": peak, "rho": rho, "assumption1_holds": bool(peak and max(peak) <= rho)}
+    return {"max_abs_psi": peak, "rho": rho, "assumption1_holds": bool(peak and max(peak) <= rho),
+            "max_abs_psi_held_u": peak_held}
 
 
 def summarize(scenario: Scenario, controller: str, logs: dict[str, np.ndarray], duration: float) -> dict:
