@@ -74,3 +74,21 @@ def test_bad_pulses_name_the_field(paper, override, field):
     with pytest.raises(ConfigError) as err:
         apply_overrides(paper, override).validate()
     assert err.value.field == field
+
+
+def test_t1_scales_the_reaching_law_and_the_t1_layer_removes_it(paper):
+    # From the paper's start without capture, sigma_1(0) = 0.18 on the nonsingular surface.
+    # Eq 17's reaching term reaches sigma only through T1 (eq 27), which is ~3e-3 once edot is
+    # near -k6 [e]^n: FTISMC keeps most of sigma past T_r = 0.223 s. Dividing the reaching term
+    # by max(T1, t1_floor) (ftismc_t1, beyond the paper) brings it to the floor within T_r.
+    s = apply_overrides(paper, "{control: {capture_s0: false}}")
+    T_r = s.gains.reaching.reaching_bound(s.task_dim)
+    k = int(round(T_r / s.metrics.log_period))
+    peaks = {}
+    for name in ("ftismc_bsp", "ftismc_t1_bsp"):
+        _, _, logs = run_built(s, name, 0.3)
+        start = np.max(np.abs(logs["sigma"][:, 1]))
+        assert start > 0.1
+        peaks[name] = np.max(np.abs(logs["sigma"][:, k:])) / start
+    assert peaks["ftismc_bsp"] > 0.3
+    assert peaks["ftismc_t1_bsp"] < 1e-2

@@ -1,7 +1,9 @@
 """Task-space controllers and their composition by name.
 
 A controller name is either a nominal law (`pid`, `ctc`, `bsp`) or `<layer>_<nominal>`, with
-layer `ismc` (linear surface), `ftismc_singular` (eq 12-17) or `ftismc` (nonsingular, eq 23-28).
+layer `ismc` (linear surface), `ftismc_singular` (eq 12-17) or `ftismc` (nonsingular, eq 23-28),
+or `ftismc_t1`: beyond the paper, the nonsingular layer with its reaching term divided by T1 of
+eq 26 (`IntegralSlidingModeLayer`, compensate_t1), the remedy docs/reproduction.md tests.
 """
 
 
@@ -21,7 +23,10 @@ from ftismc_drake.systems.controllers.surfaces import SurfaceGains
 from ftismc_drake.systems.controllers.torque import PostureGains, TaskForceToTorque
 
 NOMINALS = ("pid", "ctc", "bsp")
-LAYERS = {"ismc": "linear", "ftismc_singular": "fixed_time", "ftismc": "nonsingular"}
+LAYERS = {"ismc": "linear", "ftismc_singular": "fixed_time", "ftismc": "nonsingular",
+          "ftismc_t1": "nonsingular"}
+# Layers beyond the paper, and the option that makes them so.
+T1_COMPENSATED_LAYERS = ("ftismc_t1",)
 CONTROLLER_NAMES = NOMINALS + tuple(f"{layer}_{nom}" for layer in LAYERS for nom in NOMINALS)
 TABLE1_CONTROLLERS = ("pid", "ctc", "ismc_pid", "ismc_ctc", "ismc_bsp", "ftismc_bsp")
 
@@ -68,7 +73,8 @@ def make_nominal(name: str, gains: Gains, d: int, n: int, execution: Execution) 
 def make_layer(layer: str, gains: Gains, d: int, n: int, execution: Execution,
                capture_s0: bool = True) -> IntegralSlidingModeLayer:
     return IntegralSlidingModeLayer(
-        LAYERS[layer], gains.surface, gains.reaching, gains.switching, d, n, execution, capture_s0
+        LAYERS[layer], gains.surface, gains.reaching, gains.switching, d, n, execution, capture_s0,
+        compensate_t1=layer in T1_COMPENSATED_LAYERS,
     )
 
 

@@ -67,6 +67,8 @@ class ReachingGains:
 
     k3, k4, p, q: fixed-time reaching terms k3 [sigma]^p + k4 [sigma]^q of eq 17.
     linear_k: the linear reaching term k sigma of the traditional ISMC layer, 1/s.
+    t1_floor: beyond the paper, used only by the `ftismc_t1` layer (reaching term divided by
+        max(T1, t1_floor), see `IntegralSlidingModeLayer`); dimensionless.
     """
 
     k3: float = 20.0
@@ -74,11 +76,13 @@ class ReachingGains:
     p: float = 5.0 / 7.0
     q: float = 5.0 / 3.0
     linear_k: float = 20.0
+    t1_floor: float = 1e-3
 
     def validate(self, prefix: str) -> None:
         require_positive(f"{prefix}.k3", self.k3)
         require_positive(f"{prefix}.k4", self.k4)
         require_positive(f"{prefix}.linear_k", self.linear_k)
+        require_positive(f"{prefix}.t1_floor", self.t1_floor)
         require_open_interval(f"{prefix}.p", self.p, 0.0, 1.0)
         require_greater(f"{prefix}.q", self.q, 1.0)
 
@@ -110,6 +114,12 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
              of this system, set at initialization (or left at 0 with capture_s0=False).
     capture_s0: subtract s(0) (eq 14 / eq 25: sigma(0) = 0, no reaching phase); False keeps
         s(0) = 0, so sigma(0) = s(e(0), edot(0)).
+    compensate_t1: beyond the paper (the `ftismc_t1` layer, docs/reproduction.md): on the
+        nonsingular surface sigma_dot = T1 (Xi u_s + Psi) (eq 27), so eq 17's reaching term
+        acts on sigma scaled by T1, which vanishes near edot = -k6 [e]^n, and the reaching time
+        of eq 28_5 is lost. With this flag the reaching term is divided by max(T1, t1_floor):
+        u_s = Xi^-1 (-(rho + eps) sw(sigma) - reach(sigma) / max(T1, t1_floor)), so that
+        sigma sigma_dot <= -sigma reach(sigma) wherever T1 >= t1_floor and |Psi| <= rho.
     """
 
     def __init__(
@@ -122,9 +132,11 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
         num_velocities: int,
         execution: Execution,
         capture_s0: bool = True,
+        compensate_t1: bool = False,
     ):
         super().__init__(task_dim, num_velocities, execution)
         self.capture_s0 = bool(capture_s0)
+        self.compensate_t1 = bool(compensate_t1)
         self.surface_kind = surface
         self._surface = make_surface(surface, surface_gains)
         self.reaching, self.switching = reaching, switching
@@ -186,7 +198,13 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
         s = [surface.value(e, edot) for e, edot in zip(tr.e, tr.edot)]
         sigma = [si - s0i - zi for si, s0i, zi in zip(s, self.s0(context).tolist(), z)]
         # eq 17: u = u0 + Xi^-1 (-(rho + eps) sw(sigma) - reach(sigma)).
-        u = u0 + ts.Xi_inv @ [self._switching_accel(sg, w) for sg, w in zip(sigma, z[d:] or [0.0] * d)]
+        if self.compensate_t1:
+            floor = self.reaching.t1_floor
+            over = [1.0 / max(surface.gain(e, edot), floor) for e, edot in zip(tr.e, tr.edot)]
+        else:
+            over = [1.0] * d
+        u = u0 + ts.Xi_inv @ [self._switching_accel(sg, w, k)
+                              for sg, w, k in zip(sigma, z[d:] or [0.0] * d, over)]
         # e_ddot of the model under u0 alone: Xi u0 + Gamma - xddot_r.
         eddot_nominal = [a + g - r for a, g, r in zip((ts.Xi @ u0).tolist(), tr.Gamma, tr.xddot_r)]
         z_dot = list(map(surface.nominal_rate, tr.e, tr.edot, eddot_nominal))  # eq 14 / eq 25
@@ -195,14 +213,15 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
             z_dot += [-k2 * sign(si) for si in sigma]
         value.set_value(LayerTerms(np.array(s), np.array(sigma), u, np.array(z_dot)))
 
-    def _switching_accel(self, sigma: float, w: float) -> float:
+    def _switching_accel(self, sigma: float, w: float, reach_scale: float = 1.0) -> float:
         """The task acceleration -(rho+eps) sw(sigma) - reach(sigma) of eq 17 (before Xi^-1),
-        on one axis; w is that axis's super-twisting state (unused otherwise)."""
+        on one axis; w is that axis's super-twisting state (unused otherwise); reach_scale
+        multiplies the reaching term (1 except for the `ftismc_t1` layer)."""
         sw, r = self.switching, self.reaching
         if self.surface_kind == "linear":
             reach = r.linear_k * sigma
         else:
-            reach = r.k3 * sig(sigma, r.p) + r.k4 * sig(sigma, r.q)
+            reach = (r.k3 * sig(sigma, r.p) + r.k4 * sig(sigma, r.q)) * reach_scale
         if self._sta:
             return -sw.st_k1 * sig(sigma, 0.5) + w - reach
         return -self._gain_sw * switch(sigma, sw.kind, sw.phi) - reach
