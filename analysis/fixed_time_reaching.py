@@ -10,8 +10,8 @@ Extends analysis/fixed_time_study.py (its initial conditions, scenario and bound
 reaching: `n` starts of fixed_time_study.initial_conditions (|e(0)| log-spaced from 1e-3 m to the
     reach, random directions, seed 7), run with capture_s0 false, so sigma(0) = s(e(0), edot(0));
     t0 = 0.
-pulse: `n` torque pulses added to F(q) (disturbance.pulses) on the paper's start (s(0) captured,
-    sigma(0) = 0), the human push off: start 0.3 s (after the initial transient), width
+pulse: `n_pulse` torque pulses added to F(q) (disturbance.pulses) on the paper's start (s(0)
+    captured, sigma(0) = 0), the human push off: start 0.15 s (after the initial transient), width
     uniform in [0.02, 0.1] s, magnitude log-uniform in [30, 300] N m along a random direction
     of the two joints (seed 11); t0 = the pulse's end. The pulse drives |Psi| past rho (measured
     per case), so Assumption 1 fails while it acts and sigma leaves zero.
@@ -19,8 +19,9 @@ Measured per case, from t0: the reaching time of sigma (first time after which
 max_i |sigma_i| stays within the surface's band until the end: 5e-4 m for eq 23's sigma, 0.1 m/s
 for the linear and eq 12 ones, the bands of fixed_time_study), the settling time of e (band
 2e-4 m), sigma(t0), max |Psi| before and after t0, the median of T1 (eq 26, nonsingular
-surfaces) over [t0, t0 + T_r]. The 1 kHz study runs all `n` cases; at 10 kHz the first
-`n_fast` of an evenly spaced subset (the cost is ~10x per run).
+surfaces) over [t0, t0 + T_r]. At 1 kHz every case runs (the remedy `ftismc_t1_bsp` on an evenly
+spaced `n_remedy` of them); at 10 kHz an evenly spaced `n_fast` (the cost is ~10x per run).
+Rows are appended to DIR/cases.csv as runs finish, so an interrupted study keeps its rows.
 Verdicts: Theorem 1 (ftismc_singular_bsp) and Theorem 2 (ftismc_bsp): reaching <= T_r and
 settling <= T_s + T_r + T_n, over the cases in which Assumption 1 holds after t0. ismc_bsp has no
 fixed-time claim (shown against the same bounds for reference); ftismc_t1_bsp is the remedy
@@ -62,7 +63,7 @@ def pulse_cases(n: int, seed: int = 11) -> list[dict]:
         width = float(rng.uniform(0.02, 0.1))
         magnitude = float(10 ** rng.uniform(np.log10(30.0), np.log10(300.0)))
         angle = rng.uniform(0, 2 * np.pi)
-        out.append({"start": 0.3, "end": 0.3 + width, "magnitude": magnitude,
+        out.append({"start": 0.15, "end": 0.15 + width, "magnitude": magnitude,
                     "torque": [magnitude * float(np.cos(angle)), magnitude * float(np.sin(angle))]})
     return out
 
@@ -243,17 +244,24 @@ def plot_t1(rows: list[dict], bounds: dict):
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scenario", default=None)
-    p.add_argument("--n", type=int, default=200)
-    p.add_argument("--n-fast", type=int, default=50, help="cases run at rates above 1 kHz")
+    p.add_argument("--n", type=int, default=200, help="reaching-phase starts")
+    p.add_argument("--n-pulse", type=int, default=50, help="pulse cases")
+    p.add_argument("--n-fast", type=int, default=12, help="cases per study run at rates above 1 kHz")
+    p.add_argument("--n-remedy", type=int, default=50, help="cases per study for ftismc_t1_bsp at 1 kHz")
     p.add_argument("--rates", default="1000,10000")
-    p.add_argument("--duration", type=float, default=1.0)
+    p.add_argument("--duration", type=float, default=0.8, help="reaching runs, s")
+    p.add_argument("--pulse-duration", type=float, default=1.0, help="pulse runs, s")
     p.add_argument("--studies", default="reaching,pulse")
     p.add_argument("--controllers", default="ismc_bsp,ftismc_singular_bsp,ftismc_bsp,ftismc_t1_bsp")
     p.add_argument("--workers", type=int, default=None)
     p.add_argument("--out", default="results/fixed_time_reaching")
+    p.add_argument("--from-csv", action="store_true",
+                   help="no runs: the summary and figures from DIR/cases.csv (e.g. of an interrupted study)")
     args = p.parse_args(argv)
     start = time.perf_counter()
     base = study_scenario(load_scenario(args.scenario), args.duration)
+    if args.from_csv:
+        return report(Path(args.out), read_rows(Path(args.out) / "cases.csv"), base, args, start)
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
     rates = [float(r) for r in args.rates.split(",")]
     studies = [s.strip() for s in args.studies.split(",")]
@@ -262,47 +270,85 @@ def main(argv: list[str] | None = None) -> int:
         ics = initial_conditions(base, args.n, base.safety.singularity_margin)
         cases["reaching"] = [dict(ic, e0_norm=ic["target_norm"]) for ic in ics]
     if "pulse" in studies:
-        cases["pulse"] = pulse_cases(args.n)
+        cases["pulse"] = pulse_cases(args.n_pulse)
+
+    def spaced(items, count):
+        return set(np.unique(np.linspace(0, len(items) - 1, min(count, len(items))).round().astype(int)).tolist())
+
     jobs, meta = [], []
     for study, items in cases.items():
         capture = "false" if study == "reaching" else "true"
+        duration = args.duration if study == "reaching" else args.pulse_duration
         for rate in rates:
-            chosen = range(len(items)) if rate <= 1000.0 else np.unique(
-                np.linspace(0, len(items) - 1, min(args.n_fast, len(items))).round().astype(int))
+            fast = rate > 1000.0
             # The preflight is off: the starts are checked by initial_conditions, the path is the paper's.
             text = dump_scenario(load_scenario_text(
-                base, f"{{control: {{rate_hz: {rate!r}, capture_s0: {capture}}}, safety: {{preflight: false}}}}"))
-            for i in chosen:
+                base, f"{{duration: {duration!r}, control: {{rate_hz: {rate!r}, capture_s0: {capture}}}, "
+                      "safety: {preflight: false}}"))
+            subset, remedy = spaced(items, args.n_fast), spaced(items, args.n_remedy)
+            for i in range(len(items)):
                 for name in controllers:
+                    if (fast and i not in subset) or (not fast and name == "ftismc_t1_bsp" and i not in remedy):
+                        continue
                     jobs.append((text, name, items[int(i)]))
                     meta.append({"study": study, "case": int(i), "e0_norm": items[int(i)].get("e0_norm"),
                                  "magnitude": items[int(i)].get("magnitude")})
-    # Slow (10 kHz) jobs first so the pool ends together.
-    order = sorted(range(len(jobs)), key=lambda i: -jobs[i][0].count("10000"))
+    # What the verdicts need most first (the paper's controllers at 1 kHz), so that an interrupted
+    # study (rows are saved as they come, see --from-csv) has them.
+    def priority(i: int) -> tuple:
+        fast = "rate_hz: 1000.0\n" not in jobs[i][0]
+        return (fast, jobs[i][1] == "ftismc_t1_bsp", meta[i]["study"] == "pulse")
+
+    order = sorted(range(len(jobs)), key=priority)
     print(f"{len(jobs)} runs of {args.duration:g} s", flush=True)
-    done = [0]
+    done: list[dict] = []
+    out = Path(args.out)
 
     def on_done(i: int, row: dict) -> None:
-        done[0] += 1
-        if done[0] % 50 == 0 or done[0] == len(jobs):
-            print(f"[{done[0]}/{len(jobs)}] elapsed {time.perf_counter() - start:.0f} s", flush=True)
+        done.append(dict(row, **meta[order[i]]))
+        if len(done) % 25 == 0 or len(done) == len(jobs):
+            write_csv(out / "cases.csv", done)
+            print(f"[{len(done)}/{len(jobs)}] elapsed {time.perf_counter() - start:.0f} s", flush=True)
 
     results = run_jobs(run_case, [jobs[i] for i in order], workers=args.workers, on_done=on_done)
     rows = [None] * len(jobs)
     for i, row in zip(order, results):
         rows[i] = dict(row, **meta[i])
-    out = Path(args.out)
-    bounds = bounds_of(base)
     write_csv(out / "cases.csv", rows)
+    return report(out, rows, base, args, start, runs=len(jobs))
+
+
+def read_rows(path: Path) -> list[dict]:
+    text_keys, bool_keys = ("study", "controller", "failed"), ("assumption1_after_t0", "pulse_beyond_rho")
+    rows = []
+    with open(path, newline="") as f:
+        for raw in csv.DictReader(f):
+            row = {}
+            for k, v in raw.items():
+                if k in text_keys:
+                    row[k] = v
+                elif k in bool_keys:
+                    row[k] = v == "True"
+                else:
+                    row[k] = float(v) if v != "" else None
+            rows.append(row)
+    return rows
+
+
+def report(out: Path, rows: list[dict], base: Scenario, args, start: float, runs: int | None = None) -> int:
+    cases = {r["study"] for r in rows}
+    bounds = bounds_of(base)
     summary = {"bounds": bounds, "sigma_bands": SIGMA_BANDS, "e_band": E_BAND, "duration_s": args.duration,
-               "rates_hz": rates, "n": args.n, "n_fast": args.n_fast, "verdicts": verdicts(rows, bounds)}
+               "pulse_duration_s": args.pulse_duration, "rates_hz": sorted({r["rate_hz"] for r in rows}), "n": args.n, "n_pulse": args.n_pulse,
+               "n_fast": args.n_fast, "n_remedy": args.n_remedy, "runs": runs or len(rows),
+               "verdicts": verdicts(rows, bounds)}
     summary["wall_s"] = round(time.perf_counter() - start, 1)
     write_json(out / "summary.json", summary)
     if "reaching" in cases:
         save_figure(out / "reaching.png", plot_study(rows, bounds, "reaching", "e0_norm", "|e(0)| [m]", args.duration))
     if "pulse" in cases:
         save_figure(out / "pulse.png", plot_study(rows, bounds, "pulse", "magnitude", "pulse magnitude [N m]",
-                                                  args.duration - 0.3))
+                                                  args.pulse_duration - 0.15))
     save_figure(out / "t1.png", plot_t1(rows, bounds))
     print(f"bounds: {', '.join(f'{k} {v:.3f} s' for k, v in bounds.items())}")
     for key, v in summary["verdicts"].items():
