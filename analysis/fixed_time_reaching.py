@@ -254,6 +254,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--studies", default="reaching,pulse")
     p.add_argument("--controllers", default="ismc_bsp,ftismc_singular_bsp,ftismc_bsp,ftismc_t1_bsp")
     p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--ics", default=None, metavar="START:STOP:STEP",
+                   help="run only these reaching starts (indices into the n starts)")
     p.add_argument("--out", default="results/fixed_time_reaching")
     p.add_argument("--from-csv", action="store_true",
                    help="no runs: the summary and figures from DIR/cases.csv (e.g. of an interrupted study)")
@@ -269,6 +271,7 @@ def main(argv: list[str] | None = None) -> int:
     if "reaching" in studies:
         ics = initial_conditions(base, args.n, base.safety.singularity_margin)
         cases["reaching"] = [dict(ic, e0_norm=ic["target_norm"]) for ic in ics]
+    keep = set(range(args.n)) if args.ics is None else set(range(args.n)[slice(*[int(v) if v else None for v in args.ics.split(":")])])
     if "pulse" in studies:
         cases["pulse"] = pulse_cases(args.n_pulse)
 
@@ -289,6 +292,8 @@ def main(argv: list[str] | None = None) -> int:
             for i in range(len(items)):
                 for name in controllers:
                     if (fast and i not in subset) or (not fast and name == "ftismc_t1_bsp" and i not in remedy):
+                        continue
+                    if study == "reaching" and i not in keep:
                         continue
                     jobs.append((text, name, items[int(i)]))
                     meta.append({"study": study, "case": int(i), "e0_norm": items[int(i)].get("e0_norm"),
