@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 
 from ftismc_drake.studies.bench import BENCH_CONTROLLERS, run_bench, table
+from ftismc_drake.studies.systems_bench import run_systems_bench, systems_table
 from ftismc_drake.systems.controllers.base import MODES
 from ftismc_drake.runs.io import write_json
 from ftismc_drake.cli.common import check_controller, scenario_from_args
@@ -22,6 +23,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=None, help="simulated time per run, s (default: the scenario's)")
     parser.add_argument("--repeats", type=int, default=3, help="runs of each; the minimum is reported (default 3)")
     parser.add_argument("--out", default=None, help="write the results as JSON to this file")
+    parser.add_argument("--systems", action="store_true",
+                        help="instead: each system's cost per sample (callback + port evaluation) beside the "
+                             "floor of Drake's C++ plant and of one pydrake callback (studies/systems_bench.py)")
+    parser.add_argument("--samples", type=int, default=3000,
+                        help="with --systems: timed samples of each piece (default 3000)")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -30,6 +36,8 @@ def main(args: argparse.Namespace) -> int:
     if not names or not modes:
         raise ValueError("--controllers and --modes must each name at least one")
     scenario = scenario_from_args(args)  # --duration becomes the scenario's duration
+    if args.systems:
+        return _systems(args, scenario, names, modes)
     result = run_bench(scenario, controllers=names, modes=modes,
                        repeats=args.repeats, progress=lambda msg: print(msg, flush=True))
     print()
@@ -38,6 +46,15 @@ def main(args: argparse.Namespace) -> int:
           f"(Drake's C++ InverseDynamicsController), {result['anchor_with_environment_us_per_eval']:.2f} us "
           f"with the scenario's push and disturbance; machine: {result['machine']['cpu']}, "
           f"{result['machine']['cores']} cores")
+    if args.out:
+        write_json(args.out, result)
+        print(f"wrote {args.out}")
+    return 0
+
+
+def _systems(args: argparse.Namespace, scenario, names: list[str], modes: list[str]) -> int:
+    result = run_systems_bench(scenario, names, modes, samples=args.samples)
+    print(systems_table(result))
     if args.out:
         write_json(args.out, result)
         print(f"wrote {args.out}")
