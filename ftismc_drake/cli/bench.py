@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from ftismc_drake.studies.bench import BENCH_CONTROLLERS, run_bench, table
+from ftismc_drake.studies.bench import BENCH_CONTROLLERS, run_bench, table, targets_table
 from ftismc_drake.studies.systems_bench import run_systems_bench, systems_table
 from ftismc_drake.systems.controllers.base import MODES
 from ftismc_drake.runs.io import write_json
@@ -45,7 +45,9 @@ def main(args: argparse.Namespace) -> int:
     print(f"\nanchor: {result['anchor_us_per_eval']:.2f} us per derivative evaluation "
           f"(Drake's C++ InverseDynamicsController), {result['anchor_with_environment_us_per_eval']:.2f} us "
           f"with the scenario's push and disturbance; machine: {result['machine']['cpu']}, "
-          f"{result['machine']['cores']} cores")
+          f"{result['machine']['cores']} cores, load average {result['machine']['load_average_1min_at_start']}")
+    print()
+    print(targets_table(result))
     if args.out:
         write_json(args.out, result)
         print(f"wrote {args.out}")

@@ -247,3 +247,53 @@ def table(result: dict) -> str:
                      f"| {r['ratio_to_anchor_with_environment']:.2f} "
                      f"| {r['cpu_us_per_eval']:.1f} | {r['cpu_ratio_to_anchor']:.2f} | {r['realtime_factor']:.2f} |")
     return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class Targets:
+    """The speed targets of issue 16, each against the anchor that simulates the same world.
+
+    discrete_ratio: every controller's us per evaluation in discrete mode over the anchor's
+        with the push and the disturbance, at most this.
+    continuous_ratio: the same in continuous mode.
+    discrete_loop_s: the `discrete_loop_controller`'s simulation loop (Initialize + AdvanceTo)
+        over the scenario's 30 s, at most this many wall seconds.
+    """
+
+    discrete_ratio: float = 2.0
+    continuous_ratio: float = 4.0
+    discrete_loop_s: float = 5.0
+    discrete_loop_controller: str = "ftismc_bsp"
+    discrete_loop_duration_s: float = 30.0
+
+
+def target_rows(result: dict, targets: Targets = Targets()) -> list[dict]:
+    """The targets that this bench result measures: {"target", "measured", "met"} each."""
+    rows = []
+    for mode, bound in (("discrete", targets.discrete_ratio), ("continuous", targets.continuous_ratio)):
+        runs = [r for r in result["runs"] if r["mode"] == mode]
+        if not runs:
+            continue
+        ratios = {r["controller"]: r["ratio_to_anchor_with_environment"] for r in runs}
+        worst = max(ratios, key=ratios.get)
+        over = [c for c, v in ratios.items() if v > bound]
+        rows.append({"target": f"{mode}: every controller's us/eval <= {bound:g}x the anchor with the same world",
+                     "measured": f"{min(ratios.values()):.2f}-{ratios[worst]:.2f}x (worst: {worst})"
+                                 + (f"; over: {', '.join(over)}" if over else ""),
+                     "met": not over})
+    loop = [r for r in result["runs"] if r["controller"] == targets.discrete_loop_controller and r["mode"] == "discrete"]
+    if loop and abs(result["duration_s"] - targets.discrete_loop_duration_s) < 1e-9:
+        r = loop[0]
+        rows.append({"target": f"{targets.discrete_loop_duration_s:g} s discrete {r['controller']}: the simulation loop "
+                               f"<= {targets.discrete_loop_s:g} s",
+                     "measured": f"{r['wall_s']:.2f} s (median {r['wall_s_median']:.2f} s, "
+                                 f"{r['derivative_evaluations']} evaluations)",
+                     "met": r["wall_s"] <= targets.discrete_loop_s})
+    return rows
+
+
+def targets_table(result: dict, targets: Targets = Targets()) -> str:
+    """`target_rows` as a Markdown table."""
+    lines = ["| target | measured | met? |", "|---|---|---|"]
+    lines += [f"| {r['target']} | {r['measured']} | {'yes' if r['met'] else 'no'} |" for r in target_rows(result, targets)]
+    return "\n".join(lines)
