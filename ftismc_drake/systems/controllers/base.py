@@ -17,7 +17,7 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import Context, LeafSystem, System, ValueProducer
+from pydrake.systems.framework import Context, LeafSystem, System
 from pydrake.systems.primitives import DiscreteTimeIntegrator, Integrator
 
 from ftismc_drake.systems.task_space import TaskState
@@ -100,7 +100,6 @@ class TaskSpaceLaw(LeafSystem):
         self._ref_port = self.DeclareVectorInputPort("reference", 3 * task_dim)
         self._z_size = 0
         self._z_port = None
-        self._tracking_entry = None
 
     # ---- integral state -------------------------------------------------------------------
     def _declare_integral(self, size: int) -> None:
@@ -133,22 +132,7 @@ class TaskSpaceLaw(LeafSystem):
         x_r, xdot_r = ref[:d], ref[d : 2 * d]
         return Tracking(ts, ts.x - x_r, ts.xdot - xdot_r, x_r, xdot_r, ref[2 * d :])
 
-    def _share_tracking(self) -> None:
-        """Computes `_axis_tracking` once per context in a cache entry, for a law whose several
-        outputs read it (one cache read costs a third of the conversion it saves)."""
-        self._tracking_entry = self.DeclareCacheEntry(
-            "axis_tracking",
-            ValueProducer(allocate=lambda: AbstractValue.Make(None),
-                          calc=lambda c, value: value.set_value(self._compute_axis_tracking(c))),
-            prerequisites_of_calc=self._input_tickets(),
-        )
-
     def _axis_tracking(self, context: Context) -> AxisTracking:
-        if self._tracking_entry is not None:
-            return self._tracking_entry.Eval(context)
-        return self._compute_axis_tracking(context)
-
-    def _compute_axis_tracking(self, context: Context) -> AxisTracking:
         ts: TaskState = self._task_port.Eval(context)
         ref = self._ref_port.Eval(context).tolist()
         d = self._d
@@ -185,7 +169,6 @@ class NominalController(TaskSpaceLaw):
     def __init__(self, task_dim: int, num_velocities: int, execution: Execution, integral: int = 0):
         super().__init__(task_dim, num_velocities, execution)
         if integral:
-            self._share_tracking()  # read by both `task_force` and `integrand`
             self._declare_integral(integral)
             self._declare_integrand(self._integrand, self._input_tickets() | self._integral_tickets())
         self._declare_task_force(self.task_force)

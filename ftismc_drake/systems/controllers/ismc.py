@@ -124,7 +124,6 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
         self.reaching, self.switching = reaching, switching
         self._sta = switching.kind == "super_twisting"
         self._gain_sw = switching.rho + switching.epsilon
-        self._accel = self._switching_accel_function()
         d = task_dim
         self._u0_port = self.DeclareVectorInputPort("nominal_task_force", d)
         self._s0_group = self.DeclareDiscreteState(d)
@@ -180,7 +179,7 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
         s = [surface.value(e, edot) for e, edot in zip(tr.e, tr.edot)]
         sigma = [si - s0i - zi for si, s0i, zi in zip(s, self.s0(context).tolist(), z)]
         # eq 17: u = u0 + Xi^-1 (-(rho + eps) sw(sigma) - reach(sigma)).
-        u = u0 + ts.Xi_inv @ list(map(self._accel, sigma, z[d:] or [0.0] * d))
+        u = u0 + ts.Xi_inv @ [self._switching_accel(sg, w) for sg, w in zip(sigma, z[d:] or [0.0] * d)]
         # e_ddot of the model under u0 alone: Xi u0 + Gamma - xddot_r.
         eddot_nominal = [a + g - r for a, g, r in zip((ts.Xi @ u0).tolist(), tr.Gamma, tr.xddot_r)]
         z_dot = list(map(surface.nominal_rate, tr.e, tr.edot, eddot_nominal))  # eq 14 / eq 25
@@ -192,23 +191,11 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
     def _switching_accel(self, sigma: float, w: float) -> float:
         """The task acceleration -(rho+eps) sw(sigma) - reach(sigma) of eq 17 (before Xi^-1),
         on one axis; w is that axis's super-twisting state (unused otherwise)."""
-        return self._accel(sigma, w)
-
-    def _switching_accel_function(self):
-        """`_switching_accel` with the gains bound once: it runs per axis at every sample."""
         sw, r = self.switching, self.reaching
-        gain, kind, phi = self._gain_sw, sw.kind, sw.phi
         if self.surface_kind == "linear":
-            k = r.linear_k
-
-            def reach(sigma):
-                return k * sigma
+            reach = r.linear_k * sigma
         else:
-            k3, p, k4, q = r.k3, r.p, r.k4, r.q
-
-            def reach(sigma):
-                return k3 * sig(sigma, p) + k4 * sig(sigma, q)
+            reach = r.k3 * sig(sigma, r.p) + r.k4 * sig(sigma, r.q)
         if self._sta:
-            k1 = sw.st_k1
-            return lambda sigma, w: -k1 * sig(sigma, 0.5) + w - reach(sigma)
-        return lambda sigma, w: -gain * switch(sigma, kind, phi) - reach(sigma)
+            return -sw.st_k1 * sig(sigma, 0.5) + w - reach
+        return -self._gain_sw * switch(sigma, sw.kind, sw.phi) - reach
