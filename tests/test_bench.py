@@ -49,3 +49,38 @@ def test_anchor_with_environment_applies_the_push_and_the_disturbance(paper):
     spatial = plant.get_applied_spatial_force_input_port().Eval(plant_context)
     assert len(spatial) == 1
     assert list(spatial[0].F_Bq_W.translational()) == [10.0, 0.0, 10.0]
+
+
+def test_bench_systems_times_every_piece_of_the_chain_and_the_floor(tmp_path, capsys):
+    out = tmp_path / "systems.json"
+    assert main(["bench", "--systems", "--controllers", "ftismc_bsp,pid", "--modes", "discrete",
+                 "--samples", "5", "--out", str(out)]) == 0
+    result = json.loads(out.read_text())
+    assert {"C++ PassThrough", "Python LeafSystem, vector output", "Python LeafSystem, abstract output",
+            "anchor (bare): CalcTimeDerivatives"} <= result["floor"].keys()
+    assert "the six queries in a row, after a state change" in result["plant_queries"]
+    layer = result["controllers"]["ftismc_bsp (discrete)"]
+    assert {"TaskSpaceModel.task_state", "FixedTimeBackstepping.task_force", "ISMC layer.sliding_variable",
+            "TaskForceToTorque.generalized_force", "TaskForceToSpatialForces.spatial_forces",
+            "RunMonitor check (per check)"} <= layer.keys()
+    assert "ISMC layer.sliding_variable" not in result["controllers"]["pid (discrete)"]
+    assert "TaskPid.integrand" in result["controllers"]["pid (discrete)"]
+    for rows in [result["floor"], result["plant_queries"], *result["controllers"].values()]:
+        assert all(0 < r["min_us"] <= r["median_us"] for r in rows.values())
+    assert "| TaskSpaceModel.task_state |" in capsys.readouterr().out
+
+
+def test_target_rows_judge_each_target_against_the_anchor_with_the_world():
+    from ftismc_drake.studies.bench import target_rows
+
+    def run(name, mode, ratio, wall=1.0):
+        return {"controller": name, "mode": mode, "ratio_to_anchor_with_environment": ratio, "wall_s": wall,
+                "wall_s_median": wall, "derivative_evaluations": 10}
+
+    result = {"duration_s": 30.0, "runs": [run("pid", "discrete", 2.1), run("ftismc_bsp", "discrete", 1.7, 4.9),
+                                           run("pid", "continuous", 3.9)]}
+    rows = {r["target"].split(":")[0]: r for r in target_rows(result)}
+    assert rows["discrete"]["met"] is False and "over: pid" in rows["discrete"]["measured"]
+    assert rows["continuous"]["met"] is True
+    assert rows["30 s discrete ftismc_bsp"]["met"] is True
+    assert all(not r["target"].startswith("30 s") for r in target_rows({**result, "duration_s": 2.0}))
