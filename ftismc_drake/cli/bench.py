@@ -5,12 +5,17 @@ from __future__ import annotations
 
 import argparse
 
-from ftismc_drake.studies.bench import BENCH_CONTROLLERS, run_bench, table, targets_table
-from ftismc_drake.studies.systems_bench import run_systems_bench, systems_table
-from ftismc_drake.systems.controllers.base import MODES
-from ftismc_drake.runs.io import write_json
-from ftismc_drake.systems.controllers import check_name
 from ftismc_drake.cli.common import scenario_from_args
+from ftismc_drake.runs.io import write_json
+from ftismc_drake.studies.bench import (
+    BENCH_CONTROLLERS,
+    run_bench,
+    table,
+    targets_table,
+)
+from ftismc_drake.studies.systems_bench import run_systems_bench, systems_table
+from ftismc_drake.systems.controllers import check_name
+from ftismc_drake.systems.controllers.base import MODES
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

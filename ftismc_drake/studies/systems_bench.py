@@ -21,7 +21,7 @@ from __future__ import annotations
 import dataclasses
 import statistics
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 import pydrake.math as drake_math
@@ -194,31 +194,33 @@ class _CopyAbstract(LeafSystem):
                                        prerequisites_of_calc={self._u.ticket()})
 
 
+def _one_system_cost(system: LeafSystem, n: int, samples: int) -> dict:
+    """One port Eval of `system`'s output behind a source whose value changes before every
+    evaluation (the source's parameter is set, which invalidates its output)."""
+    builder = DiagramBuilder()
+    src = builder.AddSystem(ConstantVectorSource(np.zeros(n)))
+    builder.AddSystem(system)
+    builder.Connect(src.get_output_port(), system.get_input_port(0))
+    diagram = builder.Build()
+    root = diagram.CreateDefaultContext()
+    src_ctx = src.GetMyMutableContextFromRoot(root)
+    ctx = system.GetMyContextFromRoot(root)
+    port = system.get_output_port(0)
+    values, k = (np.zeros(n), np.ones(n)), [0]
+
+    def nudge():
+        k[0] ^= 1
+        src.get_mutable_source_value(src_ctx).SetFromVector(values[k[0]])
+
+    return time_chain(nudge, [("Eval", lambda: port.Eval(ctx))], samples)["Eval"]
+
+
 def pydrake_floor(n: int, samples: int) -> dict:
-    """Cost of one port Eval of a Python system (vector and abstract) and of a C++ PassThrough,
-    each behind a source whose value is changed before every evaluation (FixValue-free: a
-    ConstantVectorSource's parameter is changed, which invalidates its output)."""
-    out = {}
-    for label, make in (("C++ PassThrough", lambda: PassThrough(n)), ("Python LeafSystem, vector output", lambda: _CopyVector(n)),
-                        ("Python LeafSystem, abstract output", lambda: _CopyAbstract(n))):
-        builder = DiagramBuilder()
-        src = builder.AddSystem(ConstantVectorSource(np.zeros(n)))
-        system = builder.AddSystem(make())
-        builder.Connect(src.get_output_port(), system.get_input_port(0))
-        diagram = builder.Build()
-        root = diagram.CreateDefaultContext()
-        src_ctx = src.GetMyMutableContextFromRoot(root)
-        ctx = system.GetMyContextFromRoot(root)
-        port = system.get_output_port(0)
-        values = (np.zeros(n), np.ones(n))
-        k = [0]
-
-        def nudge():
-            k[0] ^= 1
-            src.get_mutable_source_value(src_ctx).SetFromVector(values[k[0]])
-
-        out[label] = time_chain(nudge, [("Eval", lambda: port.Eval(ctx))], samples)["Eval"]
-    return out
+    """The cost of one port evaluation of a Python system (vector and abstract output) and of
+    Drake's C++ PassThrough, each copying an n-vector."""
+    return {"C++ PassThrough": _one_system_cost(PassThrough(n), n, samples),
+            "Python LeafSystem, vector output": _one_system_cost(_CopyVector(n), n, samples),
+            "Python LeafSystem, abstract output": _one_system_cost(_CopyAbstract(n), n, samples)}
 
 
 def plant_query_costs(plant, frame_name: str, point, samples: int) -> dict:
