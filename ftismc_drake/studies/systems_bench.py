@@ -118,24 +118,28 @@ def controller_pieces(scenario: Scenario, controller: str, mode: str, warmup: fl
     torque, tctx = sub("to_torque")
     pieces.append(("TaskForceToTorque.generalized_force", _eval(torque.GetOutputPort("generalized_force"), tctx)))
     pieces.append(("controller diagram.generalized_force (exported)", _eval(ctrl.GetOutputPort("generalized_force"), cctx)))
-    world = built.systems
-    human = world["human"]
+    diagram = built.diagram
+
+    def named(name):
+        return diagram.GetSubsystemByName(name) if diagram.HasSubsystemNamed(name) else None
+
+    human = named("human_force")
     to_spatial = human.GetSubsystemByName("to_spatial_force")
     eq36 = human.GetSubsystemByName("eq36")
     pieces.append(("eq 36 push, SymbolicVectorSystem (C++)", _eval(eq36.get_output_port(), eq36.GetMyContextFromRoot(root))))
     pieces.append(("TaskForceToSpatialForces.spatial_forces", _eval(to_spatial.GetOutputPort("spatial_forces"),
                                                                     to_spatial.GetMyContextFromRoot(root))))
-    if "disturbance" in world:
-        dist = world["disturbance"]
+    dist = named("lumped_disturbance")
+    if dist is not None:
         pieces.append(("eq 35 disturbance (C++)", _eval(dist.get_output_port(), dist.GetMyContextFromRoot(root))))
-    adm = world["admittance"]
+    adm = named("admittance")
     pieces.append(("admittance filter output (C++)", _eval(adm.get_output_port(), adm.GetMyContextFromRoot(root))))
     pieces.append(("plant generalized acceleration (logged vdot, C++)",
                    _eval(plant.get_generalized_acceleration_output_port(), plant.GetMyContextFromRoot(root))))
-    stack = built.diagram.GetSubsystemByName("logged_signals")
+    stack = named("logged_signals")
     pieces.append(("logged signals Multiplexer (one log sample)", _eval(stack.get_output_port(), stack.GetMyContextFromRoot(root))))
-    if built.monitor is not None:
-        mon = built.monitor
+    mon = named("run_monitor")
+    if mon is not None:
         mon_ctx = mon.GetMyContextFromRoot(root)
         pieces.append(("RunMonitor check (per check)", lambda: mon._check(mon_ctx)))
     derivs = built.diagram.AllocateTimeDerivatives()
