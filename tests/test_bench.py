@@ -84,3 +84,6 @@ def test_target_rows_judge_each_target_against_the_anchor_with_the_world():
     assert rows["continuous"]["met"] is True
     assert rows["30 s discrete ftismc_bsp"]["met"] is True
     assert all(not r["target"].startswith("30 s") for r in target_rows({**result, "duration_s": 2.0}))
+    # On a real arm the one target is discrete ftismc_bsp against the anchor on that arm.
+    panda = target_rows({**result, "scenario": "panda"})
+    assert [r["met"] for r in panda] == [True] and panda[0]["target"].startswith("panda: discrete ftismc_bsp")

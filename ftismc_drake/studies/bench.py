@@ -221,7 +221,7 @@ def run_bench(
         row["cpu_ratio_to_anchor"] = round(row["cpu_us_per_eval"] / anchor_row["cpu_us_per_eval"], 2)
         row["ratio_to_anchor_with_environment"] = round(row["us_per_eval"] / env_ref, 2)
         rows.append(row)
-    return {"anchor_us_per_eval": ref, "anchor": anchor_row,
+    return {"scenario": scenario.name, "anchor_us_per_eval": ref, "anchor": anchor_row,
             "anchor_with_environment_us_per_eval": env_ref, "anchor_with_environment": env_row,
             "duration_s": duration, "machine": started, "runs": rows}
 
@@ -256,6 +256,8 @@ class Targets:
     continuous_ratio: the same in continuous mode.
     discrete_loop_s: the `discrete_loop_controller`'s simulation loop (Initialize + AdvanceTo)
         over the scenario's 30 s, at most this many wall seconds.
+    real_arm_ratio: on any other scenario than the paper's (a real arm), the discrete
+        `discrete_loop_controller`'s us per evaluation over the anchor's with the same world.
     """
 
     discrete_ratio: float = 2.0
@@ -263,11 +265,22 @@ class Targets:
     discrete_loop_s: float = 5.0
     discrete_loop_controller: str = "ftismc_bsp"
     discrete_loop_duration_s: float = 30.0
+    real_arm_ratio: float = 2.5
+    paper_scenario: str = "paper"
 
 
 def target_rows(result: dict, targets: Targets = Targets()) -> list[dict]:
     """The targets that this bench result measures: {"target", "measured", "met"} each."""
     rows = []
+    scenario = result.get("scenario", targets.paper_scenario)
+    if scenario != targets.paper_scenario:
+        for r in result["runs"]:
+            if r["controller"] == targets.discrete_loop_controller and r["mode"] == "discrete":
+                ratio = r["ratio_to_anchor_with_environment"]
+                rows.append({"target": f"{scenario}: discrete {r['controller']} us/eval <= {targets.real_arm_ratio:g}x "
+                                       f"the anchor on the same arm and world",
+                             "measured": f"{ratio:.2f}x", "met": ratio <= targets.real_arm_ratio})
+        return rows
     for mode, bound in (("discrete", targets.discrete_ratio), ("continuous", targets.continuous_ratio)):
         runs = [r for r in result["runs"] if r["mode"] == mode]
         if not runs:
