@@ -19,7 +19,7 @@ from pydrake.multibody.plant import (
     MultibodyPlantConfig,
 )
 from pydrake.multibody.tree import FrameIndex
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, System
 from pydrake.systems.primitives import (
     LogVectorOutput,
     Multiplexer,
@@ -59,6 +59,11 @@ Controller = Union[str, ControllerFactory]
 # the loop (a Meshcat visualizer, extra loggers) without changing it.
 BeforeBuild = Callable[[DiagramBuilder, MultibodyPlant, SceneGraph], None]
 
+# Makes the human's force source for the simulated plant and the task, in place of the
+# scenario's: a system with the outputs of `HumanForce` (`task_force`, d, N; `spatial_forces`,
+# for the plant), e.g. `meshcat_live.SliderHumanForce` for `ftismc live`.
+HumanSource = Callable[[MultibodyPlant, TaskSelection], System]
+
 
 @dataclass
 class BuiltDiagram:
@@ -88,16 +93,19 @@ def task_selection(scenario: Scenario, plant: MultibodyPlant) -> TaskSelection:
     return TaskSelection(a.ee_frame, tuple(a.ee_point), tuple(a.task_axes), origin)
 
 
-def add_world(builder: DiagramBuilder, scenario: Scenario, plant: MultibodyPlant, task: TaskSelection) -> dict:
+def add_world(builder: DiagramBuilder, scenario: Scenario, plant: MultibodyPlant, task: TaskSelection,
+              human_source: HumanSource | None = None) -> dict:
     """Adds what acts on the simulated arm besides its controller and connects it to `plant`:
-    the human push (eq 36, as a spatial force at the end effector) and, when enabled, the lumped
-    disturbance (eq 35). Returns {"human": HumanForce[, "disturbance": LumpedDisturbance]}; the
-    push's `task_force` output is left for the caller (the admittance filter)."""
+    the human push (eq 36, or what `human_source` makes, as a spatial force at the end effector)
+    and, when enabled, the lumped disturbance (eq 35). Returns {"human": the source[,
+    "disturbance": LumpedDisturbance]}; the push's `task_force` output is left for the caller
+    (the admittance filter)."""
     a, h = scenario.arm, scenario.human
-    human = builder.AddNamedSystem(
-        "human_force",
-        HumanForce(plant, a.ee_frame, a.ee_point, task.selector(), h.amplitudes, h.t_on, h.t_off, h.ramp),
-    )
+    if human_source is not None:
+        source = human_source(plant, task)
+    else:
+        source = HumanForce(plant, a.ee_frame, a.ee_point, task.selector(), h.amplitudes, h.t_on, h.t_off, h.ramp)
+    human = builder.AddNamedSystem("human_force", source)
     builder.Connect(human.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
     world = {"human": human}
     if scenario.disturbance.enabled:
@@ -195,10 +203,12 @@ def build_diagram(
     *,
     builder: DiagramBuilder | None = None,
     before_build: BeforeBuild | None = None,
+    human_source: HumanSource | None = None,
 ) -> BuiltDiagram:
     """The full closed loop: trajectory -> admittance -> controller -> arm, with the human push,
     the lumped disturbance, the run monitor and one logger for every signal. `controller` is a
-    registered name (see `controllers.CONTROLLER_NAMES`) or a `ControllerFactory`.
+    registered name (see `controllers.CONTROLLER_NAMES`) or a `ControllerFactory`;
+    `human_source`, when given, replaces the scenario's push (see `HumanSource`).
     """
     scenario.validate()
     if isinstance(controller, str):
@@ -242,7 +252,7 @@ def build_diagram(
     builder.AddNamedSystem("controller", ctrl)
 
     traj = builder.AddNamedSystem("desired_trajectory", desired_trajectory(scenario))
-    world = add_world(builder, scenario, plant, task)
+    world = add_world(builder, scenario, plant, task, human_source)
     human = world["human"]
     adm = scenario.admittance
     admittance = builder.AddNamedSystem(

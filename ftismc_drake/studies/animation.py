@@ -199,15 +199,19 @@ class Overlays:
         """Looks at the paths, the arm, the arrow and the base from the side of the task plane."""
         peak = float(np.max(np.linalg.norm(self.force_at, axis=0), initial=0.0))
         tips = self.ee_at + (self.config.force_arrow_length / peak * self.force_at if peak > 0 else 0.0)
-        points = np.hstack([self.desired, self.reference, self.ee_at, tips, np.zeros((3, 1))])
-        lo, hi = points.min(axis=1), points.max(axis=1)
-        target = (lo + hi) / 2
-        extent = max(float(np.max(hi - lo)), 0.2)
-        flat = hi - lo < 1e-9  # a planar task: look along the plane's normal
-        view = np.where(flat, -1.0, 0.0) if flat.any() else np.array([1.0, -1.2, 0.8])
-        view = view + np.array([0.0, 0.0, 0.25])
-        view /= np.linalg.norm(view)
-        meshcat.SetCameraPose(target + 1.3 * extent * view, target)
+        aim_camera(meshcat, np.hstack([self.desired, self.reference, self.ee_at, tips, np.zeros((3, 1))]))
+
+
+def aim_camera(meshcat: Meshcat, points: np.ndarray) -> None:
+    """Looks at the box around `points` (3 x N, world, m); a flat box from its normal's side."""
+    lo, hi = points.min(axis=1), points.max(axis=1)
+    target = (lo + hi) / 2
+    extent = max(float(np.max(hi - lo)), 0.2)
+    flat = hi - lo < 1e-9  # a planar task: look along the plane's normal
+    view = np.where(flat, -1.0, 0.0) if flat.any() else np.array([1.0, -1.2, 0.8])
+    view = view + np.array([0.0, 0.0, 0.25])
+    view /= np.linalg.norm(view)
+    meshcat.SetCameraPose(target + 1.3 * extent * view, target)
 
 
 def task_to_world(task: TaskSelection, fill: np.ndarray, x: np.ndarray) -> np.ndarray:

@@ -1,0 +1,252 @@
+"""A live run in Meshcat: the human's force set with browser sliders, the arm answering.
+
+The scenario's loop (station.diagram.build_diagram) with its scripted push (eq 36) replaced by
+`SliderHumanForce`: one slider per task axis, in newtons, read every `slider_period` of
+simulated time. The slider force acts on the arm (a spatial force at the end effector) and
+drives the admittance filter, so moving a slider moves the reference x_r and the arm follows.
+The page shows the arm (Drake's `MeshcatVisualizer`), the desired path x_d (the whole circle),
+the recent reference path x_r and end-effector path x as trails, and the force as an arrow.
+
+`LiveSession(scenario, controller).run()` paces the Simulator at real time (target realtime
+rate 1) until the duration or Ctrl-C; `ftismc live` is this from the command line. With
+`realtime=False` it runs as fast as it can: tests and scripts set the sliders with
+`set_force` (Meshcat.SetSliderValue) between `advance_to` calls and read `logs()`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import signal
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.geometry import (
+    Meshcat,
+    MeshcatParams,
+    MeshcatVisualizer,
+    MeshcatVisualizerParams,
+    Rgba,
+)
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import AffineSystem, MatrixGain
+
+from ftismc_drake.runs.simulate import collect_logs, initial_state
+from ftismc_drake.station import preflight
+from ftismc_drake.station.diagram import (
+    BuiltDiagram,
+    Controller,
+    build_diagram,
+    desired_trajectory,
+    task_selection,
+)
+from ftismc_drake.station.scenario import Scenario
+from ftismc_drake.studies.animation import (
+    DESIRED_RGBA,
+    FORCE_RGBA,
+    REFERENCE_RGBA,
+    aim_camera,
+    task_to_world,
+)
+from ftismc_drake.systems.meshcat_live import (
+    FramePoint,
+    MeshcatForceArrow,
+    MeshcatTrails,
+    SliderHumanForce,
+)
+from ftismc_drake.systems.monitor import RUN_FAILURES, describe
+from ftismc_drake.systems.task_space import AXIS_INDEX, TaskSelection
+
+ACTUAL_RGBA = Rgba(0.1, 0.35, 0.9, 1.0)
+
+
+@dataclass
+class LiveConfig:
+    """How the live run is driven and drawn.
+
+    force_limit: each slider spans [-force_limit, force_limit], N.
+    force_step: the sliders' increment, N.
+    slider_period: seconds of simulated time between reads of the sliders (the force is held
+        between reads).
+    draw_period: seconds between redraws of the trails and the force arrow (and the arm).
+    trail_seconds: how much of the recent x_r and x the trails show, s.
+    arrow_scale: length of the force arrow per newton, m/N.
+    chunk: seconds simulated per `AdvanceTo` call of `run`; Ctrl-C stops between chunks.
+    """
+
+    force_limit: float = 20.0
+    force_step: float = 0.5
+    slider_period: float = 1e-3
+    draw_period: float = 1.0 / 32.0
+    trail_seconds: float = 12.0
+    arrow_scale: float = 0.01
+    chunk: float = 0.1
+
+
+def slider_names(task: TaskSelection) -> list[str]:
+    """One slider label per task axis, e.g. "human force x [N]"."""
+    return [f"human force {axis} [N]" for axis in task.axes]
+
+
+class LiveSession:
+    """One scenario and controller in a Meshcat page, with sliders for the human force.
+
+    meshcat: the server to draw in (default: a new one on localhost, on `port` or the first
+        free port from 7000). `url` is its address.
+    realtime: pace the simulation at real time (target realtime rate 1), else as fast as it can.
+    """
+
+    def __init__(self, scenario: Scenario, controller: Controller, *, config: LiveConfig | None = None,
+                 meshcat: Meshcat | None = None, port: int | None = None, realtime: bool = True):
+        self.scenario = scenario
+        self.config = c = config or LiveConfig()
+        self.meshcat = meshcat or Meshcat(MeshcatParams(host="localhost", port=port, show_stats_plot=False))
+        self._sources: list[SliderHumanForce] = []
+
+        def human_source(plant, task):
+            a = scenario.arm
+            source = SliderHumanForce(plant, a.ee_frame, a.ee_point, task.selector(), self.meshcat,
+                                      slider_names(task), c.force_limit, c.force_step, c.slider_period)
+            self._sources.append(source)
+            return source
+
+        self.built: BuiltDiagram = build_diagram(scenario, controller, human_source=human_source,
+                                                 before_build=self._add_views)
+        self.simulator = Simulator(self.built.diagram)
+        ApplySimulatorConfig(scenario.simulator, self.simulator)
+        self.simulator.set_target_realtime_rate(1.0 if realtime else 0.0)
+        self.preflight = None
+        if scenario.safety.preflight:
+            # The sliders' force is not known before the run: the path is checked without a
+            # push, over one turn of the circle; the run monitor watches the rest.
+            self.preflight = preflight.check(live_scenario(scenario), self.built.kinematics,
+                                             min(one_turn(scenario), scenario.duration))
+        self.context = self.simulator.get_mutable_context()
+        plant = self.built.plant
+        plant.SetPositionsAndVelocities(plant.GetMyMutableContextFromRoot(self.context),
+                                        initial_state(scenario, plant.num_velocities()))
+        self._draw_desired()
+        self.simulator.Initialize()
+
+    @property
+    def url(self) -> str:
+        return self.meshcat.web_url()
+
+    @property
+    def slider_names(self) -> tuple[str, ...]:
+        return self._sources[0].sliders.names
+
+    def set_force(self, force) -> None:
+        """Moves the sliders to `force` (one value per task axis, N), as a user would."""
+        for name, value in zip(self.slider_names, np.asarray(force, dtype=float), strict=True):
+            self.meshcat.SetSliderValue(name, float(value))
+
+    def advance_to(self, t: float) -> None:
+        self.simulator.AdvanceTo(float(t))
+
+    def logs(self) -> dict[str, np.ndarray]:
+        """The logged signals since the start (or since `run` last cleared them)."""
+        return collect_logs(self.built, self.context)
+
+    def run(self, duration: float | None = None) -> str | None:
+        """Simulates until `duration` s (None: until Ctrl-C), in chunks; the log is cleared
+        after each chunk, so an endless run keeps no growing memory. Returns None when the
+        run ended by time or by Ctrl-C, else the run's failure as one line."""
+        stop = []
+        previous = signal.signal(signal.SIGINT, lambda *_: stop.append(True))
+        log = self.built.log.FindMutableLog(self.context)
+        try:
+            while not stop:
+                t = self.context.get_time()
+                if duration is not None and t >= duration:
+                    break
+                end = t + self.config.chunk
+                self.simulator.AdvanceTo(end if duration is None else min(end, duration))
+                log.Clear()
+        except RUN_FAILURES as err:
+            return describe(self.built.diagram, self.context, self.built.controller_name, err)
+        finally:
+            signal.signal(signal.SIGINT, previous)
+        return None
+
+    def realtime_rate(self) -> float:
+        """Simulated seconds per wall second since the simulator was initialized or last reset."""
+        return self.simulator.get_actual_realtime_rate()
+
+    def close(self) -> None:
+        """Removes the sliders from the page (the Meshcat server lives while it is referenced)."""
+        for source in self._sources:
+            source.sliders.delete()
+        self._sources.clear()
+
+    def _add_views(self, builder: DiagramBuilder, plant, scene_graph) -> None:
+        c = self.config
+        self.visualizer = MeshcatVisualizer.AddToBuilder(
+            builder, scene_graph, self.meshcat, MeshcatVisualizerParams(publish_period=c.draw_period))
+        task = task_selection(self.scenario, plant)
+        d = task.dim
+        fill = self._ee_at_q0(plant, task)
+        rows = [AXIS_INDEX[a] for a in task.axes]
+        # World point of x_r: x_r + origin on the task axes, the start's coordinate elsewhere.
+        D = np.zeros((3, 3 * d))
+        D[rows, range(d)] = 1.0
+        offset = task_to_world(task, fill, np.zeros((d, 1)))[:, 0]
+        reference = builder.AddNamedSystem("live_reference_point", _static_affine(D, offset))
+        ee = builder.AddNamedSystem("live_ee_point", FramePoint(plant, task.frame, task.point))
+        force = builder.AddNamedSystem("live_world_force", MatrixGain(task.selector().T))
+        length = max(2, round(c.trail_seconds / c.draw_period))
+        trails = builder.AddNamedSystem("live_trails", MeshcatTrails(
+            self.meshcat, ["reference", "actual"], [REFERENCE_RGBA, ACTUAL_RGBA], c.draw_period, length))
+        arrow = builder.AddNamedSystem("live_force_arrow",
+                                       MeshcatForceArrow(self.meshcat, FORCE_RGBA, c.draw_period, c.arrow_scale))
+        builder.Connect(builder.GetSubsystemByName("admittance").get_output_port(), reference.get_input_port())
+        builder.Connect(plant.get_body_poses_output_port(), ee.get_input_port())
+        builder.Connect(builder.GetSubsystemByName("human_force").GetOutputPort("task_force"), force.get_input_port())
+        builder.Connect(reference.get_output_port(), trails.GetInputPort("reference"))
+        builder.Connect(ee.get_output_port(), trails.GetInputPort("actual"))
+        builder.Connect(force.get_output_port(), arrow.GetInputPort("force"))
+        builder.Connect(ee.get_output_port(), arrow.GetInputPort("point"))
+        self._fill = fill
+
+    def _ee_at_q0(self, plant, task: TaskSelection) -> np.ndarray:
+        context = plant.CreateDefaultContext()
+        plant.SetPositions(context, np.asarray(self.scenario.arm.q0, dtype=float))
+        frame = plant.GetFrameByName(task.frame)
+        return plant.CalcPointsPositions(context, frame, np.asarray(task.point, dtype=float).reshape(3, 1),
+                                         plant.world_frame())[:, 0]
+
+    def _draw_desired(self) -> None:
+        """The whole desired path (one turn of the circle), and the camera aimed at it and at
+        the arm's base, with room for the longest force arrow."""
+        x_d = desired_path(self.scenario, self.built.task.dim)
+        path = task_to_world(self.built.task, self._fill, x_d)
+        self.meshcat.SetLine("/paths/desired", path, 3.0, DESIRED_RGBA)
+        margin = np.zeros((3, 1))
+        margin[[AXIS_INDEX[a] for a in self.built.task.axes]] = self.config.arrow_scale * self.config.force_limit
+        aim_camera(self.meshcat, np.hstack([path, path.min(axis=1, keepdims=True) - margin,
+                                            path.max(axis=1, keepdims=True) + margin, np.zeros((3, 1))]))
+
+
+def one_turn(scenario: Scenario) -> float:
+    """Seconds of one turn of the desired circle (1 s for a path that does not turn)."""
+    rate = scenario.trajectory.rate
+    return 2.0 * math.pi / abs(rate) if rate else 1.0
+
+
+def desired_path(scenario: Scenario, d: int, samples: int = 361) -> np.ndarray:
+    """x_d (d x samples) over one turn, m."""
+    traj = desired_trajectory(scenario)
+    return np.column_stack([traj.evaluate(s)[:d] for s in np.linspace(0.0, one_turn(scenario), samples)])
+
+
+def _static_affine(D: np.ndarray, y0: np.ndarray) -> AffineSystem:
+    """y = D u + y0, with no state (Drake's AffineSystem evaluates it in C++)."""
+    m = D.shape[1]
+    return AffineSystem(np.zeros((0, 0)), np.zeros((0, m)), np.zeros(0), np.zeros((3, 0)), D, y0)
+
+
+def live_scenario(scenario: Scenario) -> Scenario:
+    """The scenario as `ftismc live` runs it: no scripted push (the sliders replace it)."""
+    human = dataclasses.replace(scenario.human, amplitudes=[0.0] * scenario.task_dim)
+    return dataclasses.replace(scenario, human=human)

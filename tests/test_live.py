@@ -1,0 +1,99 @@
+"""`ftismc live`: the Meshcat sliders drive the human force, and the arm answers the right way.
+
+Run headless and faster than real time (`realtime=False`); the sliders are moved from Python
+with Meshcat.SetSliderValue, as the browser would move them.
+"""
+
+import numpy as np
+import pytest
+from pydrake.geometry import Meshcat, MeshcatParams
+
+from ftismc_drake.cli import main
+from ftismc_drake.station.scenario import apply_overrides, load_scenario
+from ftismc_drake.studies.live import LiveSession
+from ftismc_drake.systems.meshcat_live import MeshcatSliders
+
+PUSH_N, ON, OFF, END = 10.0, 0.5, 1.5, 2.5
+# Critically damped admittance (k_b = 2 sqrt(k_m k_k), natural frequency 10 rad/s): the
+# offset settles within the push and returns within a second of the release.
+FAST_ADMITTANCE = "admittance: {mass: [1.0, 1.0], damping: [20.0, 20.0], stiffness: [100.0, 100.0]}"
+
+
+def _meshcat() -> Meshcat:
+    return Meshcat(MeshcatParams(host="localhost", show_stats_plot=False))
+
+
+def _run(force: float) -> tuple[LiveSession, dict]:
+    scenario = apply_overrides(load_scenario(), FAST_ADMITTANCE)
+    session = LiveSession(scenario, "ftismc_bsp", meshcat=_meshcat(), realtime=False)
+    session.advance_to(ON)
+    session.set_force([force, 0.0])
+    session.advance_to(OFF)
+    session.set_force([0.0, 0.0])
+    session.advance_to(END)
+    return session, session.logs()
+
+
+@pytest.fixture(scope="module")
+def runs():
+    still, still_logs = _run(0.0)
+    pushed, pushed_logs = _run(PUSH_N)
+    yield still_logs, pushed_logs, pushed
+    still.close()
+    pushed.close()
+
+
+def _at(logs, key, t):
+    return logs[key][:, int(np.searchsorted(logs["t"], t))]
+
+
+def test_slider_sets_the_human_force(runs):
+    _, logs, _ = runs
+    t, f = logs["t"], logs["f_e"]
+    # Read at the next slider sample (1 ms) after the slider moved.
+    on = (t > ON + 2e-3) & (t < OFF)
+    assert np.all(f[0, on] == PUSH_N) and np.all(f[1] == 0.0)
+    assert np.all(f[0, (t < ON) | (t > OFF + 2e-3)] == 0.0)
+
+
+def test_push_along_x_moves_reference_and_arm_along_x_and_back(runs):
+    still, pushed, _ = runs
+    static = PUSH_N / 100.0  # f / k_k, m
+    dxr = _at(pushed, "x_r", OFF) - _at(still, "x_r", OFF)
+    dx = _at(pushed, "x", OFF) - _at(still, "x", OFF)
+    # The admittance offset has settled to f / k_k along x; z is untouched.
+    assert dxr[0] == pytest.approx(static, rel=0.02)
+    assert abs(dxr[1]) < 1e-12
+    # The arm follows: it moved +x by nearly the same, and hardly along z.
+    assert dx[0] == pytest.approx(static, rel=0.05)
+    assert abs(dx[1]) < 0.05 * static
+    # One second after the release both are back on the unpushed run.
+    assert np.all(np.abs(_at(pushed, "x_r", END) - _at(still, "x_r", END)) < 0.01 * static)
+    assert np.all(np.abs(_at(pushed, "x", END) - _at(still, "x", END)) < 0.05 * static)
+
+
+def test_page_has_sliders_arm_paths_and_arrow(runs):
+    _, _, session = runs
+    m = session.meshcat
+    assert set(session.slider_names) <= set(m.GetSliderNames())
+    for path in ("/drake/visualizer", "/paths/desired", "/trails/reference/line", "/trails/actual/line",
+                 "/force_arrow/shaft"):
+        assert m.HasPath(path), path
+
+
+def test_sliders_check_their_parameters():
+    m = _meshcat()
+    with pytest.raises(ValueError, match="MeshcatSliders.names"):
+        MeshcatSliders(m, ["a", "a"], [-1, -1], [1, 1], 0.1, 1e-3)
+    with pytest.raises(ValueError, match="MeshcatSliders.lower/upper"):
+        MeshcatSliders(m, ["a"], [1.0], [-1.0], 0.1, 1e-3)
+    with pytest.raises(ValueError, match="MeshcatSliders.period"):
+        MeshcatSliders(m, ["a"], [-1.0], [1.0], 0.1, 0.0)
+
+
+def test_cli_live_runs_for_a_duration_and_refuses_bad_input(capsys):
+    assert main(["live", "--controller", "ctc", "--duration", "0.2"]) == 0
+    out = capsys.readouterr().out
+    assert "http://localhost:" in out and "stopped at t = 0.20 s" in out
+    assert main(["live", "--duration", "-1"]) == 2
+    assert "--duration" in capsys.readouterr().err
