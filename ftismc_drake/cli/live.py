@@ -40,8 +40,9 @@ def main(args: argparse.Namespace) -> int:
     print(f"ftismc live: {name} on {scenario.name}, open {session.url} "
           f"(sliders: {', '.join(session.slider_names)}); running {until}", flush=True)
     failure = session.run(args.duration)
-    t = session.context.get_time()
-    print(f"ftismc live: stopped at t = {t:.2f} s, realtime rate {session.realtime_rate():.2f}", flush=True)
+    t, rate = session.context.get_time(), session.realtime_rate()
+    behind = " (behind real time: the simulation got less CPU than it needs)" if rate < 0.95 else ""
+    print(f"ftismc live: stopped at t = {t:.2f} s, realtime rate {rate:.2f}{behind}", flush=True)
     session.close()
     if failure:
         print(f"ftismc: run failed: {failure}", file=sys.stderr)

@@ -156,6 +156,7 @@ class LiveSession:
         stop = []
         previous = signal.signal(signal.SIGINT, lambda *_: stop.append(True))
         log = self.built.log.FindMutableLog(self.context)
+        self.simulator.ResetStatistics()  # realtime_rate() then measures this run alone
         try:
             while not stop:
                 t = self.context.get_time()
@@ -171,7 +172,7 @@ class LiveSession:
         return None
 
     def realtime_rate(self) -> float:
-        """Simulated seconds per wall second since the simulator was initialized or last reset."""
+        """Simulated seconds per wall second of the last `run` (or since the session began)."""
         return self.simulator.get_actual_realtime_rate()
 
     def close(self) -> None:
@@ -197,7 +198,8 @@ class LiveSession:
         force = builder.AddNamedSystem("live_world_force", MatrixGain(task.selector().T))
         length = max(2, round(c.trail_seconds / c.draw_period))
         trails = builder.AddNamedSystem("live_trails", MeshcatTrails(
-            self.meshcat, ["reference", "actual"], [REFERENCE_RGBA, ACTUAL_RGBA], c.draw_period, length))
+            self.meshcat, ["reference", "actual"], [REFERENCE_RGBA, ACTUAL_RGBA], c.draw_period, length,
+            point_sizes=[0.009, 0.004]))  # the reference drawn wider: the arm tracks it closely
         arrow = builder.AddNamedSystem("live_force_arrow",
                                        MeshcatForceArrow(self.meshcat, FORCE_RGBA, c.draw_period, c.arrow_scale))
         builder.Connect(builder.GetSubsystemByName("admittance").get_output_port(), reference.get_input_port())

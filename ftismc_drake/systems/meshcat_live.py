@@ -17,6 +17,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.geometry import Cylinder, Meshcat, MeshcatCone, Rgba, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
+from pydrake.perception import PointCloud
 from pydrake.systems.framework import (
     BasicVector,
     Context,
@@ -123,16 +124,20 @@ class SliderHumanForce(Diagram):
 
 
 class MeshcatTrails(LeafSystem):
-    """Draws the recent path of each input point as a Meshcat line, with a ball at its head.
+    """Draws the recent path of each input point in Meshcat, with a ball at its head.
 
     Input `<name>` for each name: a world point (3), m.
     Every `period` s the points are appended to a buffer of the last `length` samples (state of
-    the context, so the system keeps none itself) and the lines are redrawn under
-    /trails/<name>. Side effects on Meshcat only; nothing downstream reads it.
+    the context, so the system keeps none itself) and the paths are redrawn under
+    /trails/<name>: a line through the samples and the samples as points of `point_sizes[k]` m
+    (WebGL draws lines one pixel wide whatever their width; the points give the path body, and
+    different sizes keep two paths that coincide both visible).
+    Side effects on Meshcat only; nothing downstream reads it.
     """
 
     def __init__(self, meshcat: Meshcat, names: Sequence[str], colors: Sequence[Rgba], period: float = 0.05,
-                 length: int = 400, line_width: float = 3.0, radius: float = 0.01):
+                 length: int = 400, line_width: float = 3.0, radius: float = 0.01,
+                 point_sizes: Sequence[float] | None = None):
         super().__init__()
         self._names = tuple(names)
         if len(colors) != len(self._names) or not self._names:
@@ -142,6 +147,10 @@ class MeshcatTrails(LeafSystem):
         period = _finite_positive("MeshcatTrails.period", period)
         self._meshcat, self._colors, self._width = meshcat, tuple(colors), float(line_width)
         self._length, self._radius = int(length), _finite_positive("MeshcatTrails.radius", radius)
+        sizes = [0.005] * len(self._names) if point_sizes is None else list(point_sizes)
+        if len(sizes) != len(self._names):
+            raise ValueError("MeshcatTrails.point_sizes: must have one size per name")
+        self._point_sizes = [_finite_positive("MeshcatTrails.point_sizes", v) for v in sizes]
         self._ports = [self.DeclareVectorInputPort(n, 3) for n in self._names]
         # (3 x length) per point and the count of samples taken; a fresh array per update.
         empty = (np.zeros((len(self._names), 3, self._length)), 0)
@@ -166,9 +175,12 @@ class MeshcatTrails(LeafSystem):
         kept = min(count, self._length)
         if kept < 2:
             return
-        for k, (name, rgba) in enumerate(zip(self._names, self._colors)):
+        for k, (name, rgba, size) in enumerate(zip(self._names, self._colors, self._point_sizes)):
             path = points[k, :, -kept:]
             self._meshcat.SetLine(f"/trails/{name}/line", path, self._width, rgba)
+            cloud = PointCloud(kept)
+            cloud.mutable_xyzs()[:] = path
+            self._meshcat.SetObject(f"/trails/{name}/points", cloud, size, rgba)
             self._meshcat.SetTransform(f"/trails/{name}/head", RigidTransform(path[:, -1]))
 
 
