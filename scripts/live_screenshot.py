@@ -4,7 +4,8 @@
     python scripts/live_screenshot.py [--out docs/figures/live.png] [--controller ftismc_bsp]
 
 Starts a live session on the paper's scenario (not paced: it simulates as fast as it can),
-runs `--before` s unpushed, then sets the sliders to `--force` N and runs `--during` s more, so
+runs `--before` s unpushed, then sets the sliders to `--force` N (within the default range of
+the paper's scenario, +-6.5 N) and runs `--during` s more, so
 the page shows the arm pushed off the desired circle, the reference and end-effector trails,
 the force arrow and the sliders. Chromium loads the page from the session's own Meshcat server
 (on localhost) while this process keeps serving it, with the network features of
@@ -107,7 +108,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("docs/figures/live.png"))
     parser.add_argument("--controller", default="ftismc_bsp")
-    parser.add_argument("--force", type=float, nargs="+", default=[12.0, -6.0], help="slider values, N per task axis")
+    parser.add_argument("--force", type=float, nargs="+", default=[6.0, -6.0], help="slider values, N per task axis")
     parser.add_argument("--before", type=float, default=4.0, help="seconds simulated before the push")
     parser.add_argument("--during", type=float, default=3.0, help="seconds simulated while pushing")
     parser.add_argument("--wait", type=float, default=6.0, help="seconds the browser gets before the capture")

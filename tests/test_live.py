@@ -4,16 +4,21 @@ Run headless and faster than real time (`realtime=False`); the sliders are moved
 with Meshcat.SetSliderValue, as the browser would move them.
 """
 
+import os
+import signal
+import threading
+import time
+
 import numpy as np
 import pytest
 from pydrake.geometry import Meshcat, MeshcatParams
 
 from ftismc_drake.cli import main
 from ftismc_drake.station.scenario import apply_overrides, load_scenario
-from ftismc_drake.studies.live import LiveSession
+from ftismc_drake.studies.live import LiveConfig, LiveSession, safe_force_limit
 from ftismc_drake.systems.meshcat_live import MeshcatSliders
 
-PUSH_N, ON, OFF, END = 10.0, 0.5, 1.5, 2.5
+PUSH_N, ON, OFF, END = 8.0, 0.5, 1.5, 2.5
 # Critically damped admittance (k_b = 2 sqrt(k_m k_k), natural frequency 10 rad/s): the
 # offset settles within the push and returns within a second of the release.
 FAST_ADMITTANCE = "admittance: {mass: [1.0, 1.0], damping: [20.0, 20.0], stiffness: [100.0, 100.0]}"
@@ -97,3 +102,33 @@ def test_cli_live_runs_for_a_duration_and_refuses_bad_input(capsys):
     assert "http://localhost:" in out and "stopped at t = 0.20 s" in out
     assert main(["live", "--duration", "-1"]) == 2
     assert "--duration" in capsys.readouterr().err
+
+
+def test_default_slider_range_keeps_the_reference_in_reach(paper):
+    # The paper's arm: reach 0.6 m, path up to 0.44 m from the shoulder, 0.02 m margin, and an
+    # admittance that overshoots a step by 49 %: 0.14 m / (1.49 sqrt(2) / 100 N/m) = 6.66 N.
+    limit = safe_force_limit(paper)
+    assert limit == pytest.approx(6.66, abs=0.01)
+    session = LiveSession(paper, "ctc", meshcat=_meshcat(), realtime=False)
+    assert session.config.force_limit == 6.5  # rounded down to the 0.5 N increment
+    session.set_force([50.0, -50.0])  # the page clamps to the range, as a dragged slider stops
+    session.advance_to(0.01)
+    assert np.array_equal(session.logs()["f_e"][:, -1], [6.5, -6.5])
+    session.close()
+
+
+def test_ctrl_c_stops_an_endless_run_at_once():
+    # Even a push that drives the arm into its singularity, where the integrator takes tiny
+    # steps (the reason for the default limit), stops on Ctrl-C within the current step.
+    scenario = load_scenario()
+    session = LiveSession(scenario, "ctc", meshcat=_meshcat(), realtime=False, config=LiveConfig(force_limit=20.0))
+    session.set_force([20.0, 20.0])
+    threading.Timer(3.0, os.kill, (os.getpid(), signal.SIGINT)).start()
+    start = time.monotonic()
+    assert session.run(None) is None
+    assert time.monotonic() - start < 30.0
+    # It stopped where the stretched arm holds the integrator (t = 0.77 s; 0.8 s of this run
+    # otherwise takes under 1000 steps), not at the end of a chunk.
+    assert session.context.get_time() < 1.0 and session.simulator.get_num_steps_taken() > 5000
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    session.close()

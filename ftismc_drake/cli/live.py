@@ -7,7 +7,7 @@ import sys
 
 from ftismc_drake.cli.common import add_scenario_arguments, scenario_from_args
 from ftismc_drake.station.diagram import resolve_controller
-from ftismc_drake.studies.live import LiveConfig, LiveSession
+from ftismc_drake.studies.live import LiveConfig, LiveSession, safe_force_limit
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -19,8 +19,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     length.add_argument("--forever", action="store_true", help="run until Ctrl-C (the default)")
     parser.add_argument("--port", type=int, default=None,
                         help="Meshcat's port on localhost (default: the first free one from 7000)")
-    parser.add_argument("--force-limit", type=float, default=LiveConfig.force_limit,
-                        help=f"each force slider spans +-this, N (default {LiveConfig.force_limit:g})")
+    parser.add_argument("--force-limit", type=float, default=None,
+                        help="each force slider spans +-this, N (default: the largest force that keeps the "
+                             f"reference within the arm's reach, at most {LiveConfig.max_force_limit:g} N)")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -29,16 +30,20 @@ def main(args: argparse.Namespace) -> int:
         args.mode = "discrete"  # the controller sampled as on a robot computer
     if args.duration is not None and not args.duration > 0:
         raise ValueError(f"--duration: must be > 0 s, got {args.duration}")
-    if not args.force_limit > 0:
+    if args.force_limit is not None and not args.force_limit > 0:
         raise ValueError(f"--force-limit: must be > 0 N, got {args.force_limit}")
     if args.port is not None and not 0 < args.port < 65536:
         raise ValueError(f"--port: must be 1..65535, got {args.port}")
     scenario = scenario_from_args(args)
     session = LiveSession(scenario, controller, config=LiveConfig(force_limit=args.force_limit), port=args.port)
-    name = session.built.controller_name
+    name, limit = session.built.controller_name, session.config.force_limit
     until = f"for {args.duration:g} s" if args.duration is not None else "until Ctrl-C"
     print(f"ftismc live: {name} on {scenario.name}, open {session.url} "
-          f"(sliders: {', '.join(session.slider_names)}); running {until}", flush=True)
+          f"(sliders: {', '.join(session.slider_names)}, +-{limit:g} N); running {until}", flush=True)
+    safe = safe_force_limit(scenario)
+    if limit > safe:
+        print(f"ftismc live: note: beyond {safe:.3g} N a push can take the reference out of the arm's reach; "
+              "the monitor then stops the run", flush=True)
     failure = session.run(args.duration)
     t, rate = session.context.get_time(), session.realtime_rate()
     behind = " (behind real time: the simulation got less CPU than it needs)" if rate < 0.95 else ""

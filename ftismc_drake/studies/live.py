@@ -29,9 +29,10 @@ from pydrake.geometry import (
     Rgba,
 )
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import AffineSystem, MatrixGain
 
+from ftismc_drake.arms.plant import make_model_plant
 from ftismc_drake.runs.simulate import collect_logs, initial_state
 from ftismc_drake.station import preflight
 from ftismc_drake.station.diagram import (
@@ -56,7 +57,7 @@ from ftismc_drake.systems.meshcat_live import (
     SliderHumanForce,
 )
 from ftismc_drake.systems.monitor import RUN_FAILURES, describe
-from ftismc_drake.systems.task_space import AXIS_INDEX, TaskSelection
+from ftismc_drake.systems.task_space import AXIS_INDEX, TaskKinematics, TaskSelection
 
 ACTUAL_RGBA = Rgba(0.1, 0.35, 0.9, 1.0)
 
@@ -65,7 +66,9 @@ ACTUAL_RGBA = Rgba(0.1, 0.35, 0.9, 1.0)
 class LiveConfig:
     """How the live run is driven and drawn.
 
-    force_limit: each slider spans [-force_limit, force_limit], N.
+    force_limit: each slider spans [-force_limit, force_limit], N; None: `safe_force_limit`
+        of the scenario (at most `max_force_limit`).
+    max_force_limit: the default limit's ceiling, N.
     force_step: the sliders' increment, N.
     slider_period: seconds of simulated time between reads of the sliders (the force is held
         between reads).
@@ -75,7 +78,8 @@ class LiveConfig:
     chunk: seconds simulated per `AdvanceTo` call of `run`; Ctrl-C stops between chunks.
     """
 
-    force_limit: float = 20.0
+    force_limit: float | None = None
+    max_force_limit: float = 20.0
     force_step: float = 0.5
     slider_period: float = 1e-3
     draw_period: float = 1.0 / 32.0
@@ -100,7 +104,12 @@ class LiveSession:
     def __init__(self, scenario: Scenario, controller: Controller, *, config: LiveConfig | None = None,
                  meshcat: Meshcat | None = None, port: int | None = None, realtime: bool = True):
         self.scenario = scenario
-        self.config = c = config or LiveConfig()
+        c = config or LiveConfig()
+        if c.force_limit is None:
+            limit = min(c.max_force_limit, safe_force_limit(scenario))
+            # Down to the sliders' increment, and at least one increment.
+            c = dataclasses.replace(c, force_limit=max(c.force_step, math.floor(limit / c.force_step) * c.force_step))
+        self.config = c
         self.meshcat = meshcat or Meshcat(MeshcatParams(host="localhost", port=port, show_stats_plot=False))
         self._sources: list[SliderHumanForce] = []
 
@@ -157,6 +166,10 @@ class LiveSession:
         previous = signal.signal(signal.SIGINT, lambda *_: stop.append(True))
         log = self.built.log.FindMutableLog(self.context)
         self.simulator.ResetStatistics()  # realtime_rate() then measures this run alone
+        # Ctrl-C ends the current step at once, even when a hard push makes the integrator
+        # take tiny steps (a per-step callback: about 9 us a step, a few % of a live run).
+        self.simulator.set_monitor(lambda context: EventStatus.ReachedTermination(None, "Ctrl-C")
+                                   if stop else EventStatus.DidNothing())
         try:
             while not stop:
                 t = self.context.get_time()
@@ -169,6 +182,7 @@ class LiveSession:
             return describe(self.built.diagram, self.context, self.built.controller_name, err)
         finally:
             signal.signal(signal.SIGINT, previous)
+            self.simulator.clear_monitor()
         return None
 
     def realtime_rate(self) -> float:
@@ -246,6 +260,34 @@ def _static_affine(D: np.ndarray, y0: np.ndarray) -> AffineSystem:
     """y = D u + y0, with no state (Drake's AffineSystem evaluates it in C++)."""
     m = D.shape[1]
     return AffineSystem(np.zeros((0, 0)), np.zeros((0, m)), np.zeros(0), np.zeros((3, 0)), D, y0)
+
+
+def safe_force_limit(scenario: Scenario) -> float:
+    """The largest force per task axis, N, that keeps the reference inside the arm's reach on
+    every point of the desired path, all axes pushed at once.
+
+    The admittance (eq 10) moves x_r from x_d by at most (1 + overshoot_i) f_i / k_k,i along
+    axis i for a step of f_i (overshoot exp(-pi zeta / sqrt(1 - zeta^2)) when underdamped,
+    zeta = k_b / (2 sqrt(k_m k_k))); the bound keeps the sum of these offsets, with every axis
+    at the limit, within the room that `safety.workspace_margin` leaves between the path and
+    the reach of `preflight.arm_reach`. Conservative: a slider moved back and forth at the
+    admittance's resonance can still go further, and the run monitor watches that. Infinite
+    when the reach is unknown (a joint other than revolute).
+    """
+    plant = make_model_plant(scenario.arm.model)
+    task = task_selection(scenario, plant)
+    base, reach = preflight.arm_reach(TaskKinematics(plant, task), np.asarray(scenario.arm.q0, dtype=float))
+    if not np.isfinite(reach):
+        return math.inf
+    x_d = desired_path(scenario, task.dim)
+    room = reach - scenario.safety.workspace_margin - float(np.max(np.linalg.norm(x_d - base[:, None], axis=0)))
+    a = scenario.admittance
+    m, b, k = (np.asarray(v, dtype=float) for v in (a.mass, a.damping, a.stiffness))
+    zeta = b / (2.0 * np.sqrt(m * k))
+    under = zeta < 1.0
+    overshoot = np.where(under, np.exp(-np.pi * zeta / np.sqrt(np.where(under, 1.0 - zeta**2, 1.0))), 0.0)
+    meters_per_newton = float(np.linalg.norm((1.0 + overshoot) / k))
+    return max(room, 0.0) / meters_per_newton
 
 
 def live_scenario(scenario: Scenario) -> Scenario:
