@@ -15,6 +15,7 @@ from pydrake.systems.primitives import PassThrough
 
 from ftismc_drake import cli
 from ftismc_drake.arms.plant import make_model_plant
+from ftismc_drake.runs.log import RunLog
 from ftismc_drake.station.diagram import build_diagram
 from ftismc_drake.systems.controllers import ControllerSpec, Execution, make_controller
 from ftismc_drake.systems.task_space import TaskSelection
@@ -31,8 +32,7 @@ def check_run_folder(out: Path, duration: float) -> dict:
     assert summary["simulated_s"] == pytest.approx(duration)
     for name in FIGURES:
         assert (out / name).stat().st_size > 10_000, name
-    with np.load(out / "log.npz") as saved:
-        logs = dict(saved)
+    logs = RunLog.load(out)
     assert {"sigma", "u0"} <= set(logs)  # the FTISMC layer's outputs are logged like a shipped one's
     late = logs["t"] >= 0.5 * duration
     assert np.max(np.abs(logs["x"] - logs["x_r"])[:, late]) < 2e-3

@@ -6,8 +6,11 @@ import argparse
 import sys
 from pathlib import Path
 
+from ftismc_drake.runs import store
+from ftismc_drake.runs.io import write_json
 from ftismc_drake.runs.simulate import simulate
-from ftismc_drake.runs.io import write_json, write_npz, write_summary
+from ftismc_drake.station.scenario import dump_scenario
+from ftismc_drake.util.formatting import vector_text
 from ftismc_drake.studies.plotting import save_run_figures
 from ftismc_drake.station.diagram import resolve_controller
 from ftismc_drake.cli.common import add_scenario_arguments, scenario_from_args
@@ -19,7 +22,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="a controller name, e.g. ftismc_bsp, or your own factory as module.path:factory "
                              "(a module on PYTHONPATH) or path/to/file.py:factory (diagrams/custom_nominal.py)")
     parser.add_argument("--duration", type=float, default=None, help="simulated time, s")
-    parser.add_argument("--out", default=None, help="output folder (default: results/<controller>)")
+    parser.add_argument("--out", default=None,
+                        help="output folder (default: results/<scenario name>/<controller>)")
     parser.add_argument("--animate", default=None, metavar="FILE.html",
                         help="also record the run with Meshcat into a standalone HTML page")
 
@@ -34,14 +38,13 @@ def main(args: argparse.Namespace) -> int:
         recorder = MeshcatRecorder()
     result = simulate(scenario, controller, before_build=recorder.add if recorder else None)
     name = result.summary["controller"]
-    out = Path(args.out or Path("results") / name)
+    out = Path(args.out or Path("results") / scenario.name / name)
     if recorder:
         recorder.write_html(args.animate, scenario, result.logs)
-    write_npz(out / "log.npz", result.logs)
-    save_run_figures(result.logs, out, title=f"{name} on {scenario.name}")
-    # summary.json last: its presence marks a complete output folder. A rerun with the same
-    # results leaves it byte-identical; this run's own wall time goes to timing.json.
-    write_summary(out / "summary.json", result.summary)
+    save_run_figures(result.logs, out, title=f"{name} on {scenario.name}", summary=result.summary)
+    # The folder is a run of the store: summary.json last marks it complete. A rerun with the
+    # same results leaves it byte-identical; this run's own wall time goes to timing.json.
+    store.save(out, result.logs, result.summary, store.run_key(dump_scenario(scenario), name))
     write_json(out / "timing.json", {"wall_s": result.summary["wall_s"]})
     s = result.summary
     if s["status"] != "ok":
@@ -49,6 +52,21 @@ def main(args: argparse.Namespace) -> int:
         print(f"ftismc: run failed: {s['failure']} (logs up to t = {s['simulated_s']:.6g} s written to {out})",
               file=sys.stderr)
         return 1
-    rmse = ", ".join(f"{v:.3e}" for v in s["rmse"])
-    print(f"{name}: rmse [{rmse}] m, settling {s['settling_time']} s, wall {s['wall_s']} s -> {out}")
+    print(f"{name}: rmse {vector_text(s['rmse'], '.3e')} m, settling {s['settling_time']} s, wall {s['wall_s']} s -> {out}")
+    if s.get("torque_limit") is not None or "peak_velocity_ratio" in s:
+        print(limits_line(s))
     return 0
+
+
+def limits_line(s: dict) -> str:
+    """The run against the joint limits, one line: per joint peak ratios and saturated fraction."""
+    def fmt(values):
+        return "[" + ", ".join("-" if v is None else f"{v:.2f}" for v in values) + "]"
+    parts = []
+    if s.get("torque_limit") is not None:
+        parts.append(f"peak_torque_ratio {fmt(s['peak_torque_ratio'])}")
+        parts.append(f"saturated_fraction {fmt(s['saturated_fraction'])} ({s['torque_limit_action']})")
+    if "peak_velocity_ratio" in s:
+        parts.append(f"peak_velocity_ratio {fmt(s['peak_velocity_ratio'])}")
+    within = s.get("torque_within_limits", True) and s.get("velocity_within_limits", True)
+    return "limits: " + ", ".join(parts) + (" - within the limits" if within else " - BEYOND the limits")
