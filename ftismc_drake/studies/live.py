@@ -33,6 +33,7 @@ from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import AffineSystem, MatrixGain
 
 from ftismc_drake.arms.plant import make_model_plant
+from ftismc_drake.runs.log import RunLog
 from ftismc_drake.runs.simulate import collect_logs, initial_state
 from ftismc_drake.station import preflight
 from ftismc_drake.station.diagram import (
@@ -154,7 +155,7 @@ class LiveSession:
     def advance_to(self, t: float) -> None:
         self.simulator.AdvanceTo(float(t))
 
-    def logs(self) -> dict[str, np.ndarray]:
+    def logs(self) -> RunLog:
         """The logged signals since the start (or since `run` last cleared them)."""
         return collect_logs(self.built, self.context)
 
