@@ -2,6 +2,10 @@
 
 Usage:  python analysis/mismatch_study.py [--scenario seven_link.yaml] [--out results/mismatch]
             [--duration T] [--workers N] [--skip-arms] [--skip-mismatch]
+            [--arms three_link.yaml,seven_link.yaml] [--kinds payload,mass,length,friction]
+
+Any scenario works, an SDF or a URDF arm (e.g. --scenario panda.yaml: the mass and length
+errors of a URDF model are applied by the loader, `arms.urdf.prepare_urdf`).
 
 Part 1, arms: the six controllers of Table 1 on scenarios/three_link.yaml and seven_link.yaml as
   shipped. Writes DIR/arms.csv and DIR/arms.md.
@@ -23,8 +27,9 @@ Part 2, mismatch: ctc, ismc_bsp and ftismc_bsp on --scenario (default seven_link
   on the model's kinematics can see it. Writes DIR/mismatch.csv, DIR/mismatch.md and
   DIR/mismatch.png.
 
-Each run is saved as DIR/<part>/<case>/runs/<controller>/ by `reproduce.run_controller`, keyed
-by the scenario's hash, so a rerun reuses every finished run and simulates only what is missing.
+Each run is saved in the run store (`runs.store`) as DIR/<part>/<case>/runs/<controller>/, keyed
+by the scenario, controller and code, so a rerun reuses every finished run and simulates only
+what is missing.
 """
 
 from __future__ import annotations
@@ -44,10 +49,11 @@ from ftismc_drake.station.diagram import task_selection
 from ftismc_drake.systems.controllers import TABLE1_CONTROLLERS
 from ftismc_drake.runs.io import atomic_write_text, save_figure
 from ftismc_drake.runs.metrics import rmse
-from ftismc_drake.runs.parallel import run_jobs
-from ftismc_drake.studies.reproduce import csv_text, load_cached_summary, load_logs, run_controller, run_dir, scenario_digest
-from ftismc_drake.station.scenario import Scenario, dump_scenario, load_scenario
+from ftismc_drake.runs.store import Saved, run_all
+from ftismc_drake.studies.reproduce import table1_runs
+from ftismc_drake.station.scenario import Scenario, apply_overrides, dump_scenario, load_scenario
 from ftismc_drake.systems.task_space import TaskKinematics
+from ftismc_drake.util.formatting import cell_text, csv_text
 
 ARMS = ("three_link.yaml", "seven_link.yaml")
 MISMATCH_CONTROLLERS = ("ctc", "ismc_bsp", "ftismc_bsp")
@@ -87,21 +93,16 @@ KINDS = (
 Case = namedtuple("Case", "key folder text controllers")
 
 
-def with_duration(scenario: Scenario, duration: float | None) -> Scenario:
-    if duration is None:
-        return scenario
-    return yaml_load_typed(schema=Scenario, data=f"duration: {float(duration)!r}", defaults=scenario)
-
-
-def arm_cases(out: Path, duration: float | None) -> list[Case]:
+def arm_cases(out: Path, duration: float | None, arms: tuple[str, ...] = ARMS) -> list[Case]:
     cases = []
-    for file in ARMS:
-        s = with_duration(load_scenario(file), duration)
+    for file in arms:
+        s = load_scenario(file, duration=duration)
         cases.append(Case(f"arm={s.name}", out / "arms" / s.name, dump_scenario(s), TABLE1_CONTROLLERS))
     return cases
 
 
-def mismatch_cases(base: Scenario, out: Path) -> tuple[list[Case], dict[str, tuple[str, float]]]:
+def mismatch_cases(base: Scenario, out: Path, kinds: tuple[Kind, ...] = KINDS
+                   ) -> tuple[list[Case], dict[str, tuple[str, float]]]:
     """The baseline and one case per (kind, size); also each case's (kind, size)."""
     plant = make_model_plant(base.arm.model)
     ctx = plant.CreateDefaultContext()
@@ -109,51 +110,26 @@ def mismatch_cases(base: Scenario, out: Path) -> tuple[list[Case], dict[str, tup
     arm_mass, inertia = moving_mass(plant), np.diag(plant.CalcMassMatrix(ctx))
     cases = [Case("none=0", out / "mismatch" / "none", dump_scenario(base), MISMATCH_CONTROLLERS)]
     labels = {"none=0": ("none", 0.0)}
-    for kind in KINDS:
+    for kind in kinds:
         for size in kind.sizes:
             key = f"{kind.name}={size:g}"
-            s = yaml_load_typed(schema=Scenario, data=kind.override(size, arm_mass, inertia), defaults=base)
+            s = apply_overrides(base, kind.override(size, arm_mass, inertia), source=f"mismatch {key}")
             cases.append(Case(key, out / "mismatch" / key, dump_scenario(s), MISMATCH_CONTROLLERS))
             labels[key] = (kind.name, size)
     return cases, labels
 
 
-def run_cases(cases: list[Case], workers: int | None, start: float) -> dict[str, dict[str, tuple[Path, dict]]]:
-    """Runs what is not saved yet; returns, per case and controller, the run's folder and summary.
+def run_cases(cases: list[Case], workers: int | None) -> dict[str, dict[str, Saved]]:
+    """Runs what is not saved yet; returns, per case and controller, the saved run.
 
     Cases with the same scenario text (the shipped seven_link arm and the no-mismatch baseline)
     share their runs.
     """
-    found: dict[str, dict[str, tuple[Path, dict]]] = {c.key: {} for c in cases}
-    pending: dict[tuple[str, str], tuple[str, Path]] = {}  # (text, controller) -> (case key, folder)
-    waiting: list[tuple[Case, str]] = []
-    for case in cases:
-        digest = scenario_digest(case.text)
-        twins = [c.folder for c in cases if c.text == case.text]
-        for name in case.controllers:
-            saved = ((run_dir(f, name), load_cached_summary(run_dir(f, name), digest)) for f in twins)
-            hit = next(((folder, s) for folder, s in saved if s is not None), None)
-            if hit is not None:
-                found[case.key][name] = hit
-                continue
-            pending.setdefault((case.text, name), (case.key, run_dir(case.folder, name)))
-            waiting.append((case, name))
-    jobs = [(text, name, str(folder)) for (text, name), (_, folder) in pending.items()]
-    print(f"{len(jobs)} runs to do, {sum(map(len, found.values()))} reused", flush=True)
-    done = [0]
-
-    def on_done(i: int, summary: dict) -> None:
-        done[0] += 1
-        text, name, _ = jobs[i]
-        print(f"[{done[0]}/{len(jobs)}] {pending[(text, name)][0]} {name}: {summary.get('status', 'ok')}, "
-              f"rmse after 1 s {rmse_norm(summary):.3e} m, run {summary['wall_s']:.0f} s, "
-              f"elapsed {time.perf_counter() - start:.0f} s", flush=True)
-
-    results = run_jobs(run_controller, jobs, workers=workers, on_done=on_done)
-    by_job = {(text, name): (Path(folder), r) for (text, name, folder), r in zip(jobs, results)}
-    for case, name in waiting:
-        found[case.key][name] = by_job[(case.text, name)]
-    return found
+    runs = {case.key: table1_runs(case.text, case.folder, case.controllers) for case in cases}
+    labels = {run.key: key for key, mine in runs.items() for run in mine}
+    saved = iter(run_all([r for mine in runs.values() for r in mine], workers=workers,
+                         say=lambda line: print(line, flush=True), label=lambda r: f"{labels[r.key]} {r.controller}"))
+    return {key: {run.controller: next(saved) for run in mine} for key, mine in runs.items()}
 
 
 def rmse_norm(summary: dict) -> float:
@@ -166,11 +142,11 @@ def _rmse_norm(e: np.ndarray) -> float:
     return float(np.sqrt(np.sum(np.square(rmse(e))))) if e.size else float("nan")
 
 
-def log_scores(case: Case, folder: Path, kind: str) -> dict:
+def log_scores(case: Case, run: Saved, kind: str) -> dict:
     """Scores recomputed from a saved log after the window start: the error while the human
     does not push, and for length errors the error in the controller's own kinematics."""
     s = yaml_load_typed(schema=Scenario, data=case.text)
-    logs = load_logs(folder)
+    logs = run.log()
     keep = logs["t"] >= s.metrics.rmse_after
     quiet = keep & np.all(logs["f_e"] == 0.0, axis=0)
     scores = {"rmse_no_push": _rmse_norm((logs["x"] - logs["x_r"])[:, quiet]), "rmse_model_frame": None}
@@ -203,17 +179,13 @@ MISMATCH_COLUMNS = ("kind", "size", "unit", "controller", "rmse_after_1s", "rmse
                     "rmse_axes", "max_abs_psi", "rho", "assumption1_holds", "max_abs_tau", "status")
 
 
-def _g(value, spec: str = ".3e") -> str:
-    return "" if value is None else format(value, spec)
-
-
 def arms_markdown(rows: list[dict]) -> str:
     lines = ["| arm | controller | RMSE per axis, whole run [m] | RMSE of abs(e) after 1 s [m] | settling [s] | "
              "max abs(Psi) / rho [m/s^2] | peak abs(tau) [N m] |", "|---|---|---|---|---|---|---|"]
     for r in rows:
         psi = f"{r['max_abs_psi']:.1f} / {r['rho']:g}" + ("" if r["assumption1_holds"] else " (fails)")
-        lines.append(f"| {r['arm']} | {r['controller']} | {r['rmse_whole_run']} | {_g(r['rmse_after_1s'])} | "
-                     f"{_g(r['settling_time'], '.3f') or 'never'} | {psi} | {r['max_abs_tau']:.0f} |")
+        lines.append(f"| {r['arm']} | {r['controller']} | {r['rmse_whole_run']} | {cell_text(r['rmse_after_1s'], none='')} | "
+                     f"{cell_text(r['settling_time'], '.3f', none='never')} | {psi} | {r['max_abs_tau']:.0f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -225,9 +197,9 @@ def mismatch_markdown(rows: list[dict], metric: str) -> str:
         mine = {r["controller"]: r for r in rows if (r["kind"], r["size"]) == (kind, size)}
         cells = []
         for name in MISMATCH_CONTROLLERS:
-            cell = _g(mine[name][metric])
+            cell = cell_text(mine[name][metric], none='')
             if metric == "rmse_after_1s" and mine[name]["rmse_model_frame"] is not None:
-                cell += f" (model frame {_g(mine[name]['rmse_model_frame'])})"
+                cell += f" (model frame {cell_text(mine[name]['rmse_model_frame'], none='')})"
             cells.append(cell)
         ratio = mine["ctc"][metric] / mine["ftismc_bsp"][metric]
         lines.append(f"| {kind} | {size:g} {unit} | " + " | ".join(cells) + f" | {ratio:.0f} |")
@@ -245,10 +217,11 @@ def mismatch_figure(rows: list[dict], scenario_name: str):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(2, len(KINDS), figsize=(4.6 * len(KINDS), 8.0), sharey=True, squeeze=False)
+    kinds = [k for k in KINDS if any(r["kind"] == k.name for r in rows)]
+    fig, axes = plt.subplots(2, len(kinds), figsize=(4.6 * len(kinds), 8.0), sharey=True, squeeze=False)
     base = {r["controller"]: r for r in rows if r["kind"] == "none"}
     for row, (metric, window) in enumerate(ROWS_OF_FIGURE):
-        for ax, kind in zip(axes[row], KINDS):
+        for ax, kind in zip(axes[row], kinds):
             sizes = sorted({0.0, *kind.sizes})
             for k, name in enumerate(MISMATCH_CONTROLLERS):
                 pick = {r["size"]: r for r in rows if r["kind"] == kind.name and r["controller"] == name}
@@ -262,7 +235,9 @@ def mismatch_figure(rows: list[dict], scenario_name: str):
             ax.grid(alpha=0.3, which="both")
         axes[row, 0].set_ylabel(f"RMSE of |x - x_r| {window} [m]")
     axes[0, 0].legend(fontsize=8)
-    axes[0, 2].legend(fontsize=7)
+    for col, kind in enumerate(kinds):
+        if kind.name == "length":
+            axes[0, col].legend(fontsize=7)
     fig.suptitle(f"Tracking error against model mismatch ({scenario_name}, gains unchanged)")
     fig.tight_layout()
     return fig
@@ -276,23 +251,27 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=None)
     p.add_argument("--skip-arms", action="store_true", help="only the mismatch study")
     p.add_argument("--skip-mismatch", action="store_true", help="only the arms table")
+    p.add_argument("--arms", default=",".join(ARMS), help="comma-separated scenarios of the arms table")
+    p.add_argument("--kinds", default=",".join(k.name for k in KINDS), help="comma-separated kinds of mismatch")
     args = p.parse_args(argv)
+    arms = tuple(a.strip() for a in args.arms.split(",") if a.strip())
+    kinds = tuple(k for k in KINDS if k.name in {n.strip() for n in args.kinds.split(",")})
     start = time.perf_counter()
     out = Path(args.out)
-    base = with_duration(load_scenario(args.scenario), args.duration)
-    cases: list[Case] = [] if args.skip_arms else arm_cases(out, args.duration)
+    base = load_scenario(args.scenario, duration=args.duration)
+    cases: list[Case] = [] if args.skip_arms else arm_cases(out, args.duration, arms)
     labels: dict[str, tuple[str, float]] = {}
     if not args.skip_mismatch:
-        more, labels = mismatch_cases(base, out)
+        more, labels = mismatch_cases(base, out, kinds)
         cases += more
-    found = run_cases(cases, args.workers, start)
+    found = run_cases(cases, args.workers)
 
     if not args.skip_arms:
         rows = []
-        for case in cases[: len(ARMS)]:
+        for case in cases[: len(arms)]:
             for name in TABLE1_CONTROLLERS:
                 rows.append({"arm": case.key.split("=", 1)[1], "controller": name,
-                             **summary_row(found[case.key][name][1])})
+                             **summary_row(found[case.key][name].summary)})
         atomic_write_text(out / "arms.csv", csv_text(ARM_COLUMNS, rows))
         atomic_write_text(out / "arms.md", arms_markdown(rows))
         print(arms_markdown(rows))
@@ -304,9 +283,9 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             kind, size = labels[case.key]
             for name in MISMATCH_CONTROLLERS:
-                folder, summary = found[case.key][name]
+                run = found[case.key][name]
                 rows.append({"kind": kind, "size": size, "unit": units[kind], "controller": name,
-                             **log_scores(case, folder, kind), **summary_row(summary)})
+                             **log_scores(case, run, kind), **summary_row(run.summary)})
         atomic_write_text(out / "mismatch.csv", csv_text(MISMATCH_COLUMNS, rows))
         tables = "".join(f"RMSE of |x - x_r| {window} [m]:\n\n{mismatch_markdown(rows, metric)}\n"
                          for metric, window in ROWS_OF_FIGURE)

@@ -29,11 +29,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from ftismc_drake.runs.log import RunLog
 from ftismc_drake.station.diagram import BuiltDiagram
 from ftismc_drake.systems.task_space import TaskKinematics
 
 
-def _model_terms(built: BuiltDiagram, logs: dict[str, np.ndarray], idx: np.ndarray) -> dict[str, np.ndarray]:
+def _model_terms(built: BuiltDiagram, logs: RunLog, idx: np.ndarray) -> dict[str, np.ndarray]:
     """xddot of the true arm and the model's Xi, J M^-1 and Gamma at the samples idx."""
     model = TaskKinematics(built.model_plant, built.task)
     d = built.task.dim
@@ -53,7 +54,7 @@ def _model_terms(built: BuiltDiagram, logs: dict[str, np.ndarray], idx: np.ndarr
     return {"xddot": xddot, "Xi": Xi, "JMinv": JMinv, "Gamma": Gamma}
 
 
-def uncertainty_and_residual(built: BuiltDiagram, logs: dict[str, np.ndarray], stride: int = 1
+def uncertainty_and_residual(built: BuiltDiagram, logs: RunLog, stride: int = 1
                              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(t, Psi, held-force residual) from one pass over the model: see the two functions below."""
     idx = np.arange(0, logs["t"].size, stride)
@@ -65,7 +66,7 @@ def uncertainty_and_residual(built: BuiltDiagram, logs: dict[str, np.ndarray], s
     return logs["t"][idx], psi, held
 
 
-def lumped_uncertainty(built: BuiltDiagram, logs: dict[str, np.ndarray], stride: int = 1) -> tuple[np.ndarray, np.ndarray]:
+def lumped_uncertainty(built: BuiltDiagram, logs: RunLog, stride: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """(t, Psi) of eq 5-6 at every `stride`-th logged sample, from the applied torque; Psi is
     (d x samples), m/s^2.
 
@@ -75,7 +76,7 @@ def lumped_uncertainty(built: BuiltDiagram, logs: dict[str, np.ndarray], stride:
     return t, psi
 
 
-def held_force_residual(built: BuiltDiagram, logs: dict[str, np.ndarray], stride: int = 1) -> tuple[np.ndarray, np.ndarray]:
+def held_force_residual(built: BuiltDiagram, logs: RunLog, stride: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """(t, xddot - Xi(q(t)) u - Gamma): the former measure of Psi, with u the logged (held)
     task force; equal to `lumped_uncertainty` in continuous mode, larger in discrete mode by
     the Jacobian's drift within a sample."""

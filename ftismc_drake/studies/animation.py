@@ -36,6 +36,7 @@ from pydrake.perception import PointCloud
 from pydrake.systems.framework import DiagramBuilder
 
 from ftismc_drake.arms.plant import make_model_plant
+from ftismc_drake.runs.log import RunLog
 from ftismc_drake.station.diagram import task_selection
 from ftismc_drake.runs.io import atomic_write_text
 from ftismc_drake.station.scenario import Scenario
@@ -81,7 +82,7 @@ class MeshcatRecorder:
         # Transforms go only into the recording: nothing is streamed while simulating.
         self.visualizer.StartRecording(set_transforms_while_recording=False)
 
-    def write_html(self, path: str | Path, scenario: Scenario, logs: dict[str, np.ndarray]) -> Path:
+    def write_html(self, path: str | Path, scenario: Scenario, logs: RunLog) -> Path:
         """Adds the overlays to the recording, publishes it, and writes the page atomically."""
         if self.visualizer is None:
             raise RuntimeError("MeshcatRecorder.add was never called: pass it as before_build")
@@ -112,7 +113,7 @@ class Overlays:
     config: AnimationConfig
 
     @classmethod
-    def from_logs(cls, scenario: Scenario, logs: dict[str, np.ndarray], animation: MeshcatAnimation,
+    def from_logs(cls, scenario: Scenario, logs: RunLog, animation: MeshcatAnimation,
                   config: AnimationConfig) -> "Overlays":
         # The simulated arm's own kinematics (no model mismatch), as the visualizer shows it.
         plant = make_model_plant(scenario.arm.model)
@@ -199,15 +200,19 @@ class Overlays:
         """Looks at the paths, the arm, the arrow and the base from the side of the task plane."""
         peak = float(np.max(np.linalg.norm(self.force_at, axis=0), initial=0.0))
         tips = self.ee_at + (self.config.force_arrow_length / peak * self.force_at if peak > 0 else 0.0)
-        points = np.hstack([self.desired, self.reference, self.ee_at, tips, np.zeros((3, 1))])
-        lo, hi = points.min(axis=1), points.max(axis=1)
-        target = (lo + hi) / 2
-        extent = max(float(np.max(hi - lo)), 0.2)
-        flat = hi - lo < 1e-9  # a planar task: look along the plane's normal
-        view = np.where(flat, -1.0, 0.0) if flat.any() else np.array([1.0, -1.2, 0.8])
-        view = view + np.array([0.0, 0.0, 0.25])
-        view /= np.linalg.norm(view)
-        meshcat.SetCameraPose(target + 1.3 * extent * view, target)
+        aim_camera(meshcat, np.hstack([self.desired, self.reference, self.ee_at, tips, np.zeros((3, 1))]))
+
+
+def aim_camera(meshcat: Meshcat, points: np.ndarray) -> None:
+    """Looks at the box around `points` (3 x N, world, m); a flat box from its normal's side."""
+    lo, hi = points.min(axis=1), points.max(axis=1)
+    target = (lo + hi) / 2
+    extent = max(float(np.max(hi - lo)), 0.2)
+    flat = hi - lo < 1e-9  # a planar task: look along the plane's normal
+    view = np.where(flat, -1.0, 0.0) if flat.any() else np.array([1.0, -1.2, 0.8])
+    view = view + np.array([0.0, 0.0, 0.25])
+    view /= np.linalg.norm(view)
+    meshcat.SetCameraPose(target + 1.3 * extent * view, target)
 
 
 def task_to_world(task: TaskSelection, fill: np.ndarray, x: np.ndarray) -> np.ndarray:

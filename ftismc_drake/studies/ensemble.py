@@ -34,15 +34,11 @@ import numpy as np
 
 from ftismc_drake.runs.io import atomic_write_text, write_json, write_summary
 from ftismc_drake.runs.parallel import run_jobs
+from ftismc_drake.runs.provenance import run_digest as scenario_digest
 from ftismc_drake.station.scenario import Scenario, dump_scenario
-from ftismc_drake.studies.reproduce import (
-    RANKING_CLAIMS,
-    RANKING_METRICS,
-    csv_text,
-    scenario_digest,
-    table_rows,
-)
+from ftismc_drake.studies.reproduce import RANKING_CLAIMS, RANKING_METRICS, table_rows
 from ftismc_drake.systems.controllers import TABLE1_CONTROLLERS
+from ftismc_drake.util.formatting import csv_text
 
 # Table 1 metrics summarized over an ensemble (table1.csv's numeric columns).
 ENSEMBLE_METRICS = ("rmse_x1", "rmse_x2", "rmse_after_1s_x1", "rmse_after_1s_x2", "settling_time",
