@@ -24,6 +24,7 @@ COMMANDS = {
              "--modes make it shorter",
     "sweep": "run a grid or random sweep over scenario fields",
     "plot": "redraw the standard figures from a saved log.npz",
+    "live": "a real-time run in Meshcat with sliders for the human force",
 }
 
 

@@ -228,18 +228,30 @@ class Overlays:
         return np.hstack([self.desired, self.reference, self.arm_at, self.ee_at, tips, np.zeros((3, 1))])
 
     def camera_pose(self) -> tuple[np.ndarray, np.ndarray]:
-        """(camera position, target) in world, m: from the side of a planar task (along its
-        normal, a little from above), obliquely for a 3-D one; far enough to frame the points."""
-        points = self.framed_points()
-        flat = np.ptp(np.hstack([self.desired, self.reference]), axis=1) < 1e-9
-        view = np.where(flat, -1.0, 0.0) if flat.any() else np.array([1.0, -1.2, 0.8])
-        view = view + np.array([0.0, 0.0, 0.25])
-        return frame_camera(points, view, self.config.camera_margin,
-                            self.config.camera_fill * MESHCAT_FOV_DEG, self.config.camera_aspect)
+        """(camera position, target) in world, m, framing `framed_points` (see `camera_pose`),
+        viewed from the side of the paths' plane when they are planar."""
+        return camera_pose(self.framed_points(), self.config, plane=np.hstack([self.desired, self.reference]))
 
     def _aim_camera(self, meshcat: Meshcat) -> None:
-        position, target = self.camera_pose()
-        meshcat.SetCameraPose(position, target)
+        meshcat.SetCameraPose(*self.camera_pose())
+
+
+def camera_pose(points: np.ndarray, config: AnimationConfig | None = None,
+                plane: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(camera position, target) in world, m, that frame `points` (3 x N): along the normal of
+    `plane`'s points (default: `points`) when they are flat, a little from above, obliquely
+    otherwise, at the distance `frame_camera` gives for Meshcat's field of view."""
+    config = config or AnimationConfig()
+    flat = np.ptp(points if plane is None else plane, axis=1) < 1e-9
+    view = np.where(flat, -1.0, 0.0) if flat.any() else np.array([1.0, -1.2, 0.8])
+    view = view + np.array([0.0, 0.0, 0.25])
+    return frame_camera(points, view, config.camera_margin, config.camera_fill * MESHCAT_FOV_DEG,
+                        config.camera_aspect)
+
+
+def aim_camera(meshcat: Meshcat, points: np.ndarray) -> None:
+    """Points Meshcat's camera so that it opens framing `points` (3 x N, world, m)."""
+    meshcat.SetCameraPose(*camera_pose(points))
 
 
 def camera_axes(view: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

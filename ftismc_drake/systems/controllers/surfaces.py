@@ -70,6 +70,8 @@ class ReachingGains:
 
     k3, k4, p, q: fixed-time reaching terms k3 [sigma]^p + k4 [sigma]^q of eq 17.
     linear_k: the linear reaching term k sigma of the traditional ISMC layer, 1/s.
+    t1_floor: beyond the paper, used only by the `ftismc_t1` layer (reaching term divided by
+        max(T1, t1_floor), see `ismc.IntegralSlidingModeLayer`); dimensionless.
     """
 
     k3: float = 20.0
@@ -77,11 +79,13 @@ class ReachingGains:
     p: float = 5.0 / 7.0
     q: float = 5.0 / 3.0
     linear_k: float = 20.0
+    t1_floor: float = 1e-3
 
     def validate(self, prefix: str) -> None:
         require_positive(f"{prefix}.k3", self.k3)
         require_positive(f"{prefix}.k4", self.k4)
         require_positive(f"{prefix}.linear_k", self.linear_k)
+        require_positive(f"{prefix}.t1_floor", self.t1_floor)
         require_open_interval(f"{prefix}.p", self.p, 0.0, 1.0)
         require_greater(f"{prefix}.q", self.q, 1.0)
 
