@@ -169,7 +169,7 @@ class LiveSession:
         self.simulator.ResetStatistics()  # realtime_rate() then measures this run alone
         # Ctrl-C ends the current step at once, even when a hard push makes the integrator
         # take tiny steps (a per-step callback: about 9 us a step, a few % of a live run).
-        self.simulator.set_monitor(lambda context: EventStatus.ReachedTermination(None, "Ctrl-C")
+        self.simulator.set_monitor(lambda context: EventStatus.ReachedTermination(self.built.diagram, "Ctrl-C")
                                    if stop else EventStatus.DidNothing())
         try:
             while not stop:

@@ -25,7 +25,7 @@ from collections.abc import Callable
 
 import numpy as np
 import pydrake.math as drake_math
-from pydrake.common.value import AbstractValue
+from pydrake.common.value import Value
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem
@@ -193,7 +193,8 @@ class _CopyAbstract(LeafSystem):
     def __init__(self, n: int):
         super().__init__()
         self._u = self.DeclareVectorInputPort("u", n)
-        self.DeclareAbstractOutputPort("y", lambda: AbstractValue.Make(None),
+        # A placeholder object: Drake 1.58's bindings refuse None in a Value.
+        self.DeclareAbstractOutputPort("y", lambda: Value[object](),
                                        lambda c, out: out.set_value(self._u.Eval(c)),
                                        prerequisites_of_calc={self._u.ticket()})
 
