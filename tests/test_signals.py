@@ -168,3 +168,29 @@ def test_human_force_pushes_the_arm_in_a_continuous_simulation(two_link):
     # Without the push, or pushed the other way, the arm ends elsewhere.
     assert np.max(np.abs(solve(0.0) - ref)) > 0.05 and np.max(np.abs(solve(-1.0) - ref)) > 0.05
     np.testing.assert_allclose(x_drake, ref, atol=1e-8)
+
+
+@pytest.mark.parametrize("t_on, t_off, ramp", [(2.5, 4.0, 0.4), (0.0, 3.0, 1.5), (7.3, 9.0, 0.25)])
+def test_push_profile_at_other_onsets_and_ramps(t_on, t_off, ramp):
+    """eq 36 generalised, written as half-sine squares: 2 sin^2(pi (t - t_on) / (2 ramp)) up,
+    2 and then 2 cos^2(pi (t - t_off + ramp) / (2 ramp)) down. At t_on = 10, ramp = 1 the
+    phase pi (t - t_on) / ramp equals pi t minus a multiple of 2 pi, which hides a profile
+    that forgets t_on or ramp; here it does not."""
+
+    def expected(t):
+        if t < t_on or t >= t_off:
+            return 0.0
+        if t < t_on + ramp:
+            return 2.0 * np.sin(np.pi * (t - t_on) / (2.0 * ramp)) ** 2
+        if t < t_off - ramp:
+            return 2.0
+        return 2.0 * np.cos(np.pi * (t - (t_off - ramp)) / (2.0 * ramp)) ** 2
+
+    for t in np.concatenate([np.linspace(t_on - 0.5, t_off + 0.5, 1201), profile_edges(t_on, t_off, ramp)]):
+        assert push_profile(t, t_on, t_off, ramp) == pytest.approx(expected(t), abs=1e-12), t
+    # Half way up and half way down it is 1; it is continuous at every edge.
+    assert push_profile(t_on + ramp / 2, t_on, t_off, ramp) == pytest.approx(1.0, abs=1e-12)
+    assert push_profile(t_off - ramp / 2, t_on, t_off, ramp) == pytest.approx(1.0, abs=1e-12)
+    for edge in (t_on, t_on + ramp, t_off - ramp, t_off):
+        below, above = (push_profile(t, t_on, t_off, ramp) for t in (edge - 1e-9, edge + 1e-9))
+        assert abs(below - above) < 1e-6, edge

@@ -1,0 +1,202 @@
+"""Mutation study of the math modules with cosmic-ray (docs/testing.md). Slow: not part of CI.
+
+For each studied module, cosmic-ray (`cosmic_ray.commands.init`) lists every mutant; each one is
+applied to a private copy of the tree (`git archive` of a commit, so the worktree is never
+touched) and that module's fast relevant tests run against it with `pytest -x`. A mutant is
+killed when the tests fail or time out, and survives when they pass.
+
+Speed on a shared 2-core machine: the runner imports pydrake, numpy, scipy and pytest once and
+forks one child per mutant, so a mutant costs its tests only (a fresh child imports the mutated
+package from disk; bytecode is never written, so no stale .pyc can hide a mutation).
+
+Operators left out (stated in docs/testing.md): replacing arithmetic by bitwise, floor-division
+or modulo operators, `is`/`is not` comparisons, `~`/`not` on numbers and decorator removal.
+On float math these raise TypeError at the first evaluation of the line, so any test that runs
+the line kills them; they would cost a third of the runtime and say nothing about the tests.
+
+    PYTHONPATH=$PWD /work/main/.venv/bin/python analysis/mutation_study.py \
+        --commit HEAD --fraction 0.25 --out analysis/mutation/after.json
+
+--fraction samples the mutants of each module (fixed seed) when the full study does not fit the
+time available; the report states the sample size.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import random
+import re
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.dont_write_bytecode = True  # inherited by every forked child
+
+REPO = Path(__file__).resolve().parents[1]
+
+# module -> its fast relevant tests (node ids or files; a file missing from the studied commit
+# is skipped, so one map serves the commit before the new tests and the one after).
+LAW_TESTS = ["tests/test_laws.py", "tests/test_controllers.py"]
+CLOSED = ["tests/test_closed_loop.py"]
+SLOW_DESELECT = [
+    "tests/test_controllers.py::test_every_controller_runs_in_both_modes",
+    "tests/test_controllers.py::test_discrete_sign_ftismc_bsp_tracks_better_than_1mm",
+]
+MODULES = {
+    "ftismc_drake/systems/controllers/pid.py": LAW_TESTS,
+    "ftismc_drake/systems/controllers/ctc.py": LAW_TESTS,
+    "ftismc_drake/systems/controllers/bsp.py": LAW_TESTS,
+    "ftismc_drake/systems/controllers/surfaces.py": LAW_TESTS,
+    "ftismc_drake/systems/controllers/ismc.py": LAW_TESTS + CLOSED,
+    "ftismc_drake/systems/controllers/torque.py": [
+        "tests/test_laws.py", "tests/test_arms.py::test_null_space_posture_torque_cannot_accelerate_the_task",
+    ],
+    "ftismc_drake/systems/switching.py": ["tests/test_laws.py", "tests/test_properties.py"] + CLOSED,
+    "ftismc_drake/systems/task_space.py": ["tests/test_plant.py", "tests/test_laws.py"],
+    "ftismc_drake/systems/trajectory.py": ["tests/test_signals.py"],
+    "ftismc_drake/systems/human_force.py": ["tests/test_signals.py"],
+    "ftismc_drake/systems/disturbance.py": ["tests/test_plant.py"],
+    "ftismc_drake/systems/admittance.py": ["tests/test_signals.py", "tests/test_properties.py"],
+    "ftismc_drake/runs/metrics.py": ["tests/test_metrics.py", "tests/test_errors.py::test_saturation_is_reported_per_joint"],
+}
+
+EXCLUDED_OPERATORS = re.compile(
+    r"_(RShift|LShift|BitOr|BitAnd|BitXor|FloorDiv|Mod|Is|IsNot|Invert|Not)$|BinaryOperator_Bit|RemoveDecorator"
+)
+
+
+def export_tree(commit: str, dest: Path) -> None:
+    archive = subprocess.run(["git", "-C", str(REPO), "archive", commit], check=True, capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
+
+
+def existing(tree: Path, tests: list[str]) -> list[str]:
+    return [t for t in tests if (tree / t.split("::")[0]).is_file()]
+
+
+def run_tests(tree: Path, tests: list[str], timeout: float) -> tuple[str, float]:
+    """'killed' / 'survived' / 'timeout' for the tree as it is on disk now, in a forked child."""
+    start = time.monotonic()
+    pid = os.fork()
+    if pid == 0:  # child: import the (mutated) package fresh and run the tests
+        try:
+            os.chdir(tree)
+            sys.path.insert(0, str(tree))
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, 1)
+            os.dup2(devnull, 2)
+            import pytest
+
+            args = ["-x", "-q", "-p", "no:cacheprovider", "-p", "no:randomly", *tests]
+            args += [f"--deselect={d}" for d in SLOW_DESELECT]
+            code = pytest.main(args)
+        except BaseException:
+            code = 3
+        os._exit(int(code))
+    deadline = start + timeout
+    while True:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            code = os.waitstatus_to_exitcode(status)
+            return ("survived" if code == 0 else "killed"), time.monotonic() - start
+        if time.monotonic() > deadline:
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+            return "timeout", time.monotonic() - start
+        time.sleep(0.02)
+
+
+def study(commit: str, fraction: float, seed: int, modules: list[str], out: Path, timeout_factor: float) -> dict:
+    import numpy  # noqa: F401  (preloaded once for every child)
+    import pydrake.all  # noqa: F401
+    import pytest  # noqa: F401
+    import scipy.integrate  # noqa: F401
+    from cosmic_ray.commands.init import init
+    from cosmic_ray.mutating import use_mutation
+    from cosmic_ray.plugins import get_operator
+    from cosmic_ray.work_db import WorkDB, use_db
+    from cosmic_ray.work_item import TestOutcome, WorkerOutcome, WorkResult
+
+    tmp = Path(tempfile.mkdtemp(prefix="mutation_"))
+    tree = tmp / "tree"
+    tree.mkdir()
+    export_tree(commit, tree)
+    rev = subprocess.run(["git", "-C", str(REPO), "rev-parse", commit], check=True, capture_output=True, text=True).stdout.strip()
+    report = {"commit": rev, "fraction": fraction, "seed": seed, "modules": {}}
+    os.chdir(tree)
+    for module in modules:
+        tests = existing(tree, MODULES[module])
+        outcome, base_s = run_tests(tree, tests, 600.0)
+        if outcome != "survived":
+            raise SystemExit(f"{module}: the unmutated tests fail ({outcome}): {tests}")
+        timeout = max(10.0, timeout_factor * base_s)
+        db_path = tmp / (module.replace("/", "_") + ".sqlite")
+        with use_db(str(db_path), WorkDB.Mode.create) as db:
+            init([Path(module)], db, {})
+            items = [w for w in db.pending_work_items if not EXCLUDED_OPERATORS.search(w.mutations[0].operator_name)]
+            items.sort(key=lambda w: (w.mutations[0].start_pos, w.mutations[0].operator_name, w.mutations[0].occurrence))
+            total = len(items)
+            if fraction < 1.0:
+                items = random.Random(f"{seed}:{module}").sample(items, math.ceil(fraction * total))
+            counts = {"killed": 0, "timeout": 0, "survived": 0}
+            survivors = []
+            for w in items:
+                m = w.mutations[0]
+                with use_mutation(Path(module), get_operator(m.operator_name)(**(m.operator_args or {})), m.occurrence) as (
+                    original, mutated,
+                ):
+                    if mutated is None:
+                        continue
+                    verdict, _ = run_tests(tree, tests, timeout)
+                    line = m.start_pos[0]
+                    before = original.splitlines()[line - 1].strip()
+                    after = mutated.splitlines()[line - 1].strip() if mutated.count("\n") >= line - 1 else ""
+                counts[verdict] += 1
+                db.set_result(w.job_id, WorkResult(
+                    worker_outcome=WorkerOutcome.NORMAL,
+                    test_outcome=TestOutcome.SURVIVED if verdict == "survived" else TestOutcome.KILLED,
+                    output=verdict,
+                ))
+                if verdict == "survived":
+                    survivors.append({"line": line, "operator": m.operator_name.removeprefix("core/"),
+                                      "occurrence": m.occurrence, "code": before, "mutant": after})
+            n = sum(counts.values())
+            score = (counts["killed"] + counts["timeout"]) / n if n else float("nan")
+            report["modules"][module] = {
+                "mutants_total": total, "mutants_run": n, **counts, "score": score,
+                "tests": tests, "baseline_s": round(base_s, 2), "survivors": sorted(survivors, key=lambda s: s["line"]),
+            }
+            print(f"{module}: {n}/{total} run, killed {counts['killed']} + timeout {counts['timeout']}, "
+                  f"survived {counts['survived']}: score {score:.3f}", flush=True)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(report, indent=1) + "\n")
+    return report
+
+
+def main() -> None:
+    global REPO
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--commit", default="HEAD", help="commit whose code and tests are studied")
+    parser.add_argument("--fraction", type=float, default=1.0, help="share of each module's mutants to run")
+    parser.add_argument("--seed", type=int, default=17)
+    parser.add_argument("--module", action="append", help="study only these modules (repeatable)")
+    parser.add_argument("--timeout-factor", type=float, default=4.0, help="mutant timeout / unmutated test time")
+    parser.add_argument("--out", type=Path, default=REPO / "analysis" / "mutation" / "study.json")
+    parser.add_argument("--repo", type=Path, default=REPO, help="git repository holding --commit")
+    args = parser.parse_args()
+    REPO = args.repo.resolve()
+    modules = args.module or list(MODULES)
+    for m in modules:
+        if m not in MODULES:
+            parser.error(f"unknown module {m!r}; studied: {', '.join(MODULES)}")
+    study(args.commit, args.fraction, args.seed, modules, args.out.resolve(), args.timeout_factor)
+
+
+if __name__ == "__main__":
+    main()
