@@ -251,6 +251,7 @@ class Scenario:
             require_positive("arm.torque_limit", a.torque_limit)
         m = self.mismatch
         for name in ("mass_error_percent", "length_error_percent"):
+            require_finite(f"mismatch.{name}", getattr(m, name))
             if not getattr(m, name) > -100.0:
                 raise ConfigError(f"mismatch.{name}", f"must be > -100, got {getattr(m, name)}")
         require_nonnegative("mismatch.payload_kg", m.payload_kg)
@@ -285,6 +286,17 @@ class Scenario:
         require_finite("arm.v0", a.v0)
         require_finite("human.amplitudes", h.amplitudes)
         require_finite("disturbance.scale", self.disturbance.scale)
+        for name, value in (("arm.ee_point", a.ee_point), ("arm.task_origin", a.task_origin),
+                            ("mismatch.payload_point", m.payload_point), ("trajectory.center", t.center),
+                            ("trajectory.phase", t.phase), ("trajectory.e1", t.e1), ("trajectory.e2", t.e2),
+                            ("human.t_off", h.t_off)):
+            require_finite(name, value)
+        joints = self.disturbance.joints
+        require_nonnegative("disturbance.joints", joints)
+        if len(set(joints)) != len(joints):
+            raise ConfigError("disturbance.joints", f"must be two different joints, got {joints}")
+        require_nonnegative("simulator.start_time", self.simulator.start_time)
+        require_nonnegative("simulator.target_realtime_rate", self.simulator.target_realtime_rate)
         self.safety.validate("safety")
         self.gains.validate("gains")
 

@@ -8,7 +8,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from ftismc_drake.systems.task_space import TaskState
-from ftismc_drake.util.validation import require_nonnegative
+from ftismc_drake.util.validation import require_finite, require_nonnegative
 
 
 @dataclass
@@ -37,6 +37,7 @@ class PostureGains:
         require_nonnegative(f"{prefix}.kp", self.kp)
         require_nonnegative(f"{prefix}.kd", self.kd)
         require_nonnegative(f"{prefix}.damping_ratio", self.damping_ratio)
+        require_finite(f"{prefix}.q_posture", self.q_posture)
 
 
 class TaskForceToTorque(LeafSystem):

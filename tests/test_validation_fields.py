@@ -1,0 +1,187 @@
+"""Validation that cannot miss a field: one table-driven test generated from the dataclasses.
+
+Every leaf field of `Scenario` (its config dataclasses, the gains dataclasses of
+systems/controllers and Drake's SimulatorConfig) is found by introspection. Each must have a
+domain in DOMAINS or a reasoned entry in UNCHECKED; a field added later without either fails
+`test_every_field_has_a_domain`, and one with a domain that `Scenario.validate()` does not enforce
+fails `test_validate_rejects_each_out_of_range_value_by_name`.
+"""
+
+import copy
+import math
+
+import pytest
+
+from ftismc_drake.station.scenario import Scenario, load_scenario
+from ftismc_drake.util.validation import ConfigError, _schema_fields
+
+NAN, INF = math.nan, math.inf
+
+POSITIVE = ("positive", [0.0, -1.0, NAN, INF])
+NONNEGATIVE = ("nonnegative", [-1e-3, NAN, INF])
+FINITE = ("finite", [NAN, INF, -INF])
+FRACTION = ("0 < x < 1", [0.0, 1.0, NAN, INF])  # the fractional exponents of eq 9, 12, 17, 23
+ABOVE_ONE = ("x > 1", [1.0, NAN, INF])           # the super-linear exponents
+CHOICE = ("one of a list", ["no_such_choice"])
+
+DOMAINS = {
+    "duration": POSITIVE,
+    "arm.ee_point": FINITE,
+    "arm.task_axes": ("distinct world axes", [["x", "w"], ["x", "x"]]),
+    "arm.task_origin": FINITE,
+    "arm.q0": FINITE,
+    "arm.v0": FINITE,
+    "arm.torque_limit": POSITIVE,
+    "mismatch.mass_error_percent": ("x > -100", [-100.0, NAN, INF]),
+    "mismatch.length_error_percent": ("x > -100", [-100.0, NAN, INF]),
+    "mismatch.payload_kg": NONNEGATIVE,
+    "mismatch.payload_point": FINITE,
+    "mismatch.joint_friction": NONNEGATIVE,
+    "trajectory.center": FINITE,
+    "trajectory.radius": NONNEGATIVE,
+    "trajectory.rate": NONNEGATIVE,
+    "trajectory.phase": FINITE,
+    "trajectory.e1": FINITE,
+    "trajectory.e2": FINITE,
+    "human.amplitudes": FINITE,
+    "human.t_on": NONNEGATIVE,
+    "human.t_off": ("finite, >= t_on + 2 ramp", [NAN, INF, 11.5]),  # t_on = 10, ramp = 1
+    "human.ramp": POSITIVE,
+    "admittance.mass": POSITIVE,
+    "admittance.damping": POSITIVE,
+    "admittance.stiffness": POSITIVE,
+    "disturbance.joints": ("distinct joint indices", [[-1, 1], [1, 1]]),
+    "disturbance.scale": FINITE,
+    "gains.pid.kp": POSITIVE,
+    "gains.pid.kd": POSITIVE,
+    "gains.pid.ki": NONNEGATIVE,
+    "gains.ctc.kp": POSITIVE,
+    "gains.ctc.kd": POSITIVE,
+    "gains.bsp.lambda1": POSITIVE,
+    "gains.bsp.lambda2": POSITIVE,
+    "gains.bsp.lambda3": POSITIVE,
+    "gains.bsp.alpha": FRACTION,
+    "gains.bsp.beta": ABOVE_ONE,
+    "gains.bsp.singularity_band": POSITIVE,
+    "gains.surface.c": POSITIVE,
+    "gains.surface.k1": POSITIVE,
+    "gains.surface.k2": POSITIVE,
+    "gains.surface.alpha": FRACTION,
+    "gains.surface.beta": ABOVE_ONE,
+    "gains.surface.k5": POSITIVE,
+    "gains.surface.k6": POSITIVE,
+    "gains.surface.m": FRACTION,
+    "gains.surface.n": ABOVE_ONE,
+    "gains.surface.k5_exponent": CHOICE,
+    "gains.surface.singular_floor": POSITIVE,
+    "gains.reaching.k3": POSITIVE,
+    "gains.reaching.k4": POSITIVE,
+    "gains.reaching.p": FRACTION,
+    "gains.reaching.q": ABOVE_ONE,
+    "gains.reaching.linear_k": POSITIVE,
+    "gains.switching.kind": CHOICE,
+    "gains.switching.rho": POSITIVE,
+    "gains.switching.epsilon": NONNEGATIVE,
+    "gains.switching.phi": POSITIVE,
+    "gains.switching.st_k1": POSITIVE,
+    "gains.switching.st_k2": POSITIVE,
+    "gains.posture.kp": NONNEGATIVE,
+    "gains.posture.kd": NONNEGATIVE,
+    "gains.posture.damping_ratio": NONNEGATIVE,
+    "gains.posture.q_posture": FINITE,
+    "control.mode": CHOICE,
+    "control.rate_hz": POSITIVE,
+    "control.continuous_switching": CHOICE,
+    "metrics.settling_band": POSITIVE,
+    "metrics.rmse_after": NONNEGATIVE,
+    "metrics.log_period": POSITIVE,
+    "safety.workspace_margin": NONNEGATIVE,
+    "safety.singularity_margin": NONNEGATIVE,
+    "safety.check_period": POSITIVE,
+    "safety.monitor_singularity_margin": NONNEGATIVE,
+    "safety.monitor_period": POSITIVE,
+    "safety.torque_limit_action": CHOICE,
+    "simulator.integration_scheme": CHOICE,
+    "simulator.max_step_size": POSITIVE,
+    "simulator.accuracy": POSITIVE,
+    "simulator.start_time": NONNEGATIVE,
+    "simulator.target_realtime_rate": NONNEGATIVE,  # 0 = as fast as possible
+}
+
+# Fields validate() legitimately leaves alone, and why.
+UNCHECKED = {
+    "name": "a free label",
+    "arm.model": "a file name or path: checked where the model is loaded (a missing file is an error then)",
+    "arm.ee_frame": "a frame name: checked against the loaded model when the diagram is built",
+    # Booleans: Drake's typed YAML loader refuses anything but true/false.
+    "disturbance.enabled": "boolean",
+    "safety.preflight": "boolean",
+    "safety.monitor": "boolean",
+    "simulator.use_error_control": "boolean",
+    "simulator.publish_every_time_step": "boolean",
+}
+
+# Entries an empty list field gets before one of them is made invalid (one per task axis or joint
+# of the paper's two-link arm).
+EMPTY_LIST_LENGTH = 2
+
+
+PAPER = load_scenario()
+
+
+def leaf_fields(schema=Scenario, prefix=""):
+    """{dotted path: type} of every leaf field, recursing through nested config types."""
+    out = {}
+    for name, hint in _schema_fields(schema).items():
+        path = f"{prefix}.{name}" if prefix else name
+        if _schema_fields(hint) is not None:
+            out.update(leaf_fields(hint, path))
+        else:
+            out[path] = hint
+    return out
+
+
+def with_value(path, bad):
+    """The paper's scenario with `path` set to `bad` (for a list: its first entry, unless `bad`
+    is itself a list)."""
+    scenario = copy.deepcopy(PAPER)
+    *parents, name = path.split(".")
+    owner = scenario
+    for p in parents:
+        owner = getattr(owner, p)
+    current = getattr(owner, name)
+    if isinstance(current, list) and not isinstance(bad, list):
+        value = list(current) or [1.0] * EMPTY_LIST_LENGTH
+        value[0] = bad
+        bad = value
+    setattr(owner, name, bad)
+    return scenario
+
+
+def test_every_field_has_a_domain():
+    fields = set(leaf_fields())
+    missing = sorted(fields - set(DOMAINS) - set(UNCHECKED))
+    assert not missing, f"fields without a domain here or a check in validate(): {missing}"
+    assert not set(DOMAINS) & set(UNCHECKED)
+    stale = sorted((set(DOMAINS) | set(UNCHECKED)) - fields)
+    assert not stale, f"table entries for fields that no longer exist: {stale}"
+
+
+def test_the_shipped_scenario_is_valid():
+    load_scenario().validate()
+
+
+CASES = [(path, bad) for path, (_, values) in DOMAINS.items() for bad in values]
+
+
+@pytest.mark.parametrize("path, bad", CASES, ids=[f"{p}={b!r}" for p, b in CASES])
+def test_validate_rejects_each_out_of_range_value_by_name(path, bad):
+    scenario = with_value(path, bad)
+    with pytest.raises(ConfigError) as err:
+        scenario.validate()
+    assert err.value.field == path, f"{path}={bad!r} was blamed on {err.value.field}: {err.value}"
+
+
+@pytest.mark.parametrize("path", [p for p, (kind, _) in DOMAINS.items() if kind == "nonnegative"])
+def test_zero_is_accepted_where_the_domain_is_nonnegative(path):
+    with_value(path, 0.0).validate()
