@@ -42,7 +42,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 # module -> its fast relevant tests (node ids or files; a file missing from the studied commit
 # is skipped, so one map serves the commit before the new tests and the one after).
-LAW_TESTS = ["tests/test_laws.py", "tests/test_controllers.py"]
+LAW_TESTS = ["tests/test_laws.py", "tests/test_validation_fields.py", "tests/test_controllers.py"]
 CLOSED = ["tests/test_closed_loop.py"]
 SLOW_DESELECT = [
     "tests/test_controllers.py::test_every_controller_runs_in_both_modes",
@@ -96,7 +96,7 @@ def run_tests(tree: Path, tests: list[str], timeout: float) -> tuple[str, float]
             args = ["-x", "-q", "-p", "no:cacheprovider", "-p", "no:randomly", *tests]
             args += [f"--deselect={d}" for d in SLOW_DESELECT]
             code = pytest.main(args)
-        except BaseException:
+        except BaseException:  # noqa: BLE001  (a mutant that breaks the import or pytest is killed)
             code = 3
         os._exit(int(code))
     deadline = start + timeout
@@ -112,7 +112,8 @@ def run_tests(tree: Path, tests: list[str], timeout: float) -> tuple[str, float]
         time.sleep(0.02)
 
 
-def study(commit: str, fraction: float, seed: int, modules: list[str], out: Path, timeout_factor: float) -> dict:
+def study(commit: str, fraction: float, seed: int, modules: list[str], out: Path, timeout_factor: float,
+          previous: dict | None = None) -> dict:
     import numpy  # noqa: F401  (preloaded once for every child)
     import pydrake.all  # noqa: F401
     import pytest  # noqa: F401
@@ -146,6 +147,13 @@ def study(commit: str, fraction: float, seed: int, modules: list[str], out: Path
                 items = random.Random(f"{seed}:{module}").sample(items, math.ceil(fraction * total))
             counts = {"killed": 0, "timeout": 0, "survived": 0}
             survivors = []
+            if previous is not None:
+                # Rerun only the earlier survivors: tests were only added since, so a mutant
+                # killed then is still killed; its count carries over.
+                old = previous["modules"][module]
+                keep = {(s["operator"], s["occurrence"]) for s in old["survivors"]}
+                items = [w for w in items if (w.mutations[0].operator_name.removeprefix("core/"), w.mutations[0].occurrence) in keep]
+                counts["killed"], counts["timeout"] = old["killed"], old["timeout"]
             for w in items:
                 m = w.mutations[0]
                 with use_mutation(Path(module), get_operator(m.operator_name)(**(m.operator_args or {})), m.occurrence) as (
@@ -188,6 +196,7 @@ def main() -> None:
     parser.add_argument("--module", action="append", help="study only these modules (repeatable)")
     parser.add_argument("--timeout-factor", type=float, default=4.0, help="mutant timeout / unmutated test time")
     parser.add_argument("--out", type=Path, default=REPO / "analysis" / "mutation" / "study.json")
+    parser.add_argument("--survivors-of", type=Path, help="rerun only the survivors listed in this earlier report")
     parser.add_argument("--repo", type=Path, default=REPO, help="git repository holding --commit")
     args = parser.parse_args()
     REPO = args.repo.resolve()
@@ -195,7 +204,8 @@ def main() -> None:
     for m in modules:
         if m not in MODULES:
             parser.error(f"unknown module {m!r}; studied: {', '.join(MODULES)}")
-    study(args.commit, args.fraction, args.seed, modules, args.out.resolve(), args.timeout_factor)
+    previous = json.loads(args.survivors_of.read_text()) if args.survivors_of else None
+    study(args.commit, args.fraction, args.seed, modules, args.out.resolve(), args.timeout_factor, previous)
 
 
 if __name__ == "__main__":

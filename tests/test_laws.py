@@ -30,8 +30,15 @@ from ftismc_drake.systems.controllers import (
     TaskCtc,
     TaskPid,
 )
+from ftismc_drake.systems.controllers.surfaces import make_surface
 from ftismc_drake.systems.controllers.torque import TaskForceToTorque
-from ftismc_drake.systems.task_space import TaskKinematics, TaskSelection, TaskSpaceModel, TaskState
+from ftismc_drake.systems.task_space import (
+    TaskKinematics,
+    TaskSelection,
+    TaskSpaceModel,
+    TaskState,
+    smallest_singular_value,
+)
 
 RTOL = 1e-11
 
@@ -195,7 +202,7 @@ def test_layer_is_eq14_to_17_with_sign(two_link_state, surface):
     e, edot, xddot_r = tracking(ts)
     z = np.array([0.21, -0.37])
     layer = make_layer(surface)
-    ctx, out = layer_terms(layer, ts, z)
+    _, out = layer_terms(layer, ts, z)
     s = surface_value(surface, SURFACE, e, edot)
     close(out["surface"], s)
     # A fresh context has s(0) = 0, so sigma = s - z (eq 14 / eq 25).
@@ -350,3 +357,83 @@ def test_task_state_against_finite_differences_of_the_plant():
     close(ts.Xi_inv @ ts.Xi, np.eye(2), atol=1e-10)
     close(ts.M, M)
     close(ts.tau_g, tau_g)
+
+
+# --- the paper's parameters and its fixed-time bounds ---------------------------------------
+def test_default_gains_are_section4_and_the_documented_choices():
+    """Section 4 (PID, BSP, FTISMC) and docs/assumptions.md (CTC, rho, epsilon, k5, k6, the
+    linear surface, the boundary layer, super-twisting, posture, singularity band and floor)."""
+    assert (PidGains().kp, PidGains().kd, PidGains().ki) == (300.0, 400.0, 10.0)
+    assert (CtcGains().kp, CtcGains().kd) == (400.0, 40.0)
+    b = BspGains()
+    assert (b.lambda1, b.lambda2, b.lambda3, b.alpha, b.beta, b.singularity_band) == (3.0, 20.0, 50.0, 5 / 7, 5 / 3, 1e-5)
+    s = SurfaceGains()
+    assert (s.c, s.k1, s.k2, s.alpha, s.beta) == (20.0, 20.0, 50.0, 5 / 7, 5 / 3)
+    assert (s.k5, s.k6, s.m, s.n, s.k5_exponent, s.singular_floor) == (20.0, 50.0, 5 / 7, 5 / 3, "inverse_m", 1e-9)
+    r = ReachingGains()
+    assert (r.k3, r.k4, r.p, r.q, r.linear_k) == (20.0, 50.0, 5 / 7, 5 / 3, 20.0)
+    w = SwitchingConfig()
+    assert (w.kind, w.rho, w.epsilon, w.phi, w.st_k1, w.st_k2) == ("sign", 40.0, 1.0, 0.01, 15.0, 60.0)
+    p = PostureGains()
+    assert (p.kp, p.kd, p.damping_ratio, p.q_posture) == (20.0, 0.0, 1.0, [])
+
+
+def test_fixed_time_bounds_are_the_papers_formulas():
+    """eq 12_2 (T_s1), eq 23_1 (T_s2), eq 22 / 28_5 (T_r), Section 3.4 (T_n), from distinct gains."""
+    s, r = SURFACE, REACHING
+    assert s.fixed_time_bound() == pytest.approx(1 / (s.k1 * (1 - s.alpha)) + 1 / (s.k2 * (s.beta - 1)), rel=1e-14)
+    assert s.nonsingular_bound() == pytest.approx(1 / (s.k5 * (1 - s.m)) + 1 / (s.k6 * (s.n - 1)), rel=1e-14)
+    for N in (2, 3):
+        expected = (1 / (2 ** ((r.p + 1) / 2) * r.k3 * (1 - (r.p + 1) / 2))
+                    + 1 / (2 ** ((r.q + 1) / 2) * r.k4 * N ** ((1 - r.q) / 2) * ((r.q + 1) / 2 - 1)))
+        assert r.reaching_bound(N) == pytest.approx(expected, rel=1e-14)
+    g = BspGains(lambda2=17.0, lambda3=41.0, alpha=0.62, beta=1.45)
+    expected = 2 / (g.lambda2 * 2 ** ((g.alpha + 1) / 2) * (1 - g.alpha)) + 2 / (g.lambda3 * 2 ** ((g.beta + 1) / 2) * (g.beta - 1))
+    assert g.settling_bound() == pytest.approx(expected, rel=1e-14)
+    # With the paper's gains: T_s1 ~ 0.205 s, T_r1 ~ 0.223 s, T_n ~ 0.217 s (reading notes).
+    assert SurfaceGains().fixed_time_bound() == pytest.approx(0.205, abs=1e-3)
+    assert ReachingGains().reaching_bound(2) == pytest.approx(0.223, abs=1e-3)
+    assert BspGains().settling_bound() == pytest.approx(0.217, abs=1e-3)
+
+
+@pytest.mark.parametrize("kind", ["linear", "fixed_time", "nonsingular"])
+def test_surface_objects_match_eq12_and_eq23_and_their_T1(kind):
+    """The surfaces as `make_surface` builds them, on floats (the laws' path) and on arrays:
+    value, nominal rate and the factor T1 of sigma_dot (eq 27: 1 except for eq 23)."""
+    surface = make_surface(kind, SURFACE)
+    e, edot, eddot = np.array([0.037, -0.052]), np.array([-0.41, 0.29]), np.array([1.9, -3.3])
+    g = SURFACE
+    T1 = np.ones(2) if kind != "nonsingular" else (
+        g.k5 ** (-1.0 / g.m) / g.m * np.abs(edot + g.k6 * spow(e, g.n)) ** (1.0 / g.m - 1.0))
+    close(surface.value(e, edot), surface_value(kind, g, e, edot))
+    close(surface.nominal_rate(e, edot, eddot), surface_rate(kind, g, e, edot, eddot))
+    close(surface.gain(e, edot), T1)
+    for i in range(2):
+        a, b, c = float(e[i]), float(edot[i]), float(eddot[i])
+        close(surface.value(a, b), surface_value(kind, g, e, edot)[i])
+        close(surface.nominal_rate(a, b, c), surface_rate(kind, g, e, edot, eddot)[i])
+        close(surface.gain(a, b), T1[i])
+
+
+def test_the_singular_surface_rate_is_floored_at_e_zero():
+    """eq 13 is infinite at e = 0; the fixed-time surface floors |e| at singular_floor there."""
+    g = dataclasses.replace(SURFACE, singular_floor=1e-6)
+    surface = make_surface("fixed_time", g)
+    edot, eddot = 0.3, -1.1
+    expected = eddot + (g.k1 * g.alpha * 1e-6 ** (g.alpha - 1) + 0.0) * edot
+    close(surface.nominal_rate(0.0, edot, eddot), expected)
+    close(surface.nominal_rate(np.zeros(1), np.full(1, edot), np.full(1, eddot)), [expected])
+
+
+def test_task_model_helpers():
+    plant = make_model_plant("two_link.sdf")
+    kin = TaskKinematics(plant, TASK)
+    ts = kin.evaluate(TWO_LINK_QV)
+    # Not redundant: the null-space projector is exactly zero, as documented.
+    np.testing.assert_array_equal(ts.null_projector, np.zeros((2, 2)))
+    J = ts.J
+    assert smallest_singular_value(J) == pytest.approx(np.sqrt(np.min(np.linalg.eigvalsh(J @ J.T))), rel=1e-12)
+    np.testing.assert_array_equal(TASK.selector(), [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    assert TASK.dim == 2
+    with pytest.raises(FloatingPointError, match="non-finite"):
+        kin.evaluate(np.array([0.5, np.nan, 0.0, 0.0]))
