@@ -131,11 +131,14 @@ def study(commit: str, fraction: float, seed: int, modules: list[str], out: Path
     rev = subprocess.run(["git", "-C", str(REPO), "rev-parse", commit], check=True, capture_output=True, text=True).stdout.strip()
     report = {"commit": rev, "fraction": fraction, "seed": seed, "modules": {}}
     os.chdir(tree)
+    baselines: dict[tuple, float] = {}  # modules with the same tests share one unmutated run
     for module in modules:
         tests = existing(tree, MODULES[module])
-        outcome, base_s = run_tests(tree, tests, 600.0)
-        if outcome != "survived":
-            raise SystemExit(f"{module}: the unmutated tests fail ({outcome}): {tests}")
+        if tuple(tests) not in baselines:
+            outcome, baselines[tuple(tests)] = run_tests(tree, tests, 1200.0)
+            if outcome != "survived":
+                raise SystemExit(f"{module}: the unmutated tests fail ({outcome}): {tests}")
+        base_s = baselines[tuple(tests)]
         timeout = max(10.0, timeout_factor * base_s)
         db_path = tmp / (module.replace("/", "_") + ".sqlite")
         with use_db(str(db_path), WorkDB.Mode.create) as db:
