@@ -190,6 +190,28 @@ def study(commit: str, fraction: float, seed: int, modules: list[str], out: Path
     return report
 
 
+def summarize(paths: list[Path]) -> str:
+    """A markdown table of the per-module scores of one or more reports (e.g. before, after)."""
+    reports = [json.loads(p.read_text()) for p in paths]
+    head = "| module | " + " | ".join(f"{p.stem}: killed / run (score)" for p in paths) + " |"
+    lines = [head, "|---|" + "---|" * len(paths)]
+    totals = [[0, 0] for _ in paths]
+    for module in MODULES:
+        cells = []
+        for i, r in enumerate(reports):
+            m = r["modules"].get(module)
+            if m is None:
+                cells.append("-")
+                continue
+            killed = m["killed"] + m["timeout"]
+            totals[i][0] += killed
+            totals[i][1] += m["mutants_run"]
+            cells.append(f"{killed} / {m['mutants_run']} ({m['score']:.0%})")
+        lines.append(f"| `{module.removeprefix('ftismc_drake/')}` | " + " | ".join(cells) + " |")
+    lines.append("| all | " + " | ".join(f"{k} / {n} ({k / n:.0%})" if n else "-" for k, n in totals) + " |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     global REPO
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -201,7 +223,11 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=REPO / "analysis" / "mutation" / "study.json")
     parser.add_argument("--survivors-of", type=Path, help="rerun only the survivors listed in this earlier report")
     parser.add_argument("--repo", type=Path, default=REPO, help="git repository holding --commit")
+    parser.add_argument("--summarize", type=Path, nargs="+", help="print the score table of these reports and exit")
     args = parser.parse_args()
+    if args.summarize:
+        print(summarize(args.summarize))
+        return
     REPO = args.repo.resolve()
     modules = args.module or list(MODULES)
     for m in modules:
