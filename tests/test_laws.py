@@ -19,7 +19,6 @@ from ftismc_drake.arms.plant import make_model_plant
 from ftismc_drake.systems.controllers import (
     BspGains,
     CtcGains,
-    Execution,
     FixedTimeBackstepping,
     IntegralSlidingModeLayer,
     PidGains,
@@ -99,7 +98,7 @@ def test_the_inputs_are_generic(two_link_state):
 # --- nominal laws ---------------------------------------------------------------------------
 def test_pid_is_minus_kp_e_kd_edot_ki_integral(two_link_state):
     g = PidGains(kp=170.0, kd=23.0, ki=4.5)
-    law = TaskPid(g, 2, 2, Execution())
+    law = TaskPid(g, 2, 2)
     z = np.array([0.013, -0.029])
     ctx = fixed_context(law, two_link_state, reference=REF, integral=z)
     e, edot, _ = tracking(two_link_state)
@@ -109,7 +108,7 @@ def test_pid_is_minus_kp_e_kd_edot_ki_integral(two_link_state):
 
 def test_ctc_is_exact_linearisation_with_feed_forward(two_link_state):
     g = CtcGains(kp=290.0, kd=31.0)
-    law = TaskCtc(g, 2, 2, Execution())
+    law = TaskCtc(g, 2, 2)
     ctx = fixed_context(law, two_link_state, reference=REF)
     ts = two_link_state
     e, edot, xddot_r = tracking(ts)
@@ -132,7 +131,7 @@ def bsp_expected(g, ts, phi_a, dphi_a):
 
 def test_bsp_is_eq30_outside_the_singularity_band(two_link_state):
     g = BspGains(lambda1=2.5, lambda2=17.0, lambda3=41.0, alpha=0.62, beta=1.45, singularity_band=1e-4)
-    law = FixedTimeBackstepping(g, 2, 2, Execution())
+    law = FixedTimeBackstepping(g, 2, 2)
     ctx = fixed_context(law, two_link_state, reference=REF)
     expected = bsp_expected(g, two_link_state, lambda s: spow(s, g.alpha),
                             lambda s: g.alpha * np.abs(s) ** (g.alpha - 1))
@@ -147,7 +146,7 @@ def test_bsp_inside_the_band_uses_the_c1_quadratic(two_link_state):
     delta = 2.0 * np.max(np.abs(e))  # both axes inside the band
     g = BspGains(lambda1=2.5, lambda2=17.0, lambda3=41.0, alpha=0.62, beta=1.45, singularity_band=delta)
     c1, c2 = np.linalg.solve([[delta, delta**2], [1.0, 2 * delta]], [delta**g.alpha, g.alpha * delta ** (g.alpha - 1)])
-    law = FixedTimeBackstepping(g, 2, 2, Execution())
+    law = FixedTimeBackstepping(g, 2, 2)
     ctx = fixed_context(law, ts, reference=REF)
     expected = bsp_expected(g, ts, lambda s: c1 * s + c2 * s * np.abs(s), lambda s: c1 + 2 * c2 * np.abs(s))
     close(ts.Xi @ output(law, ctx, "task_force"), expected)
@@ -177,7 +176,7 @@ def surface_rate(kind, g, e, edot, eddot):
 
 
 def make_layer(surface, switching=SWITCHING, gains=SURFACE):
-    return IntegralSlidingModeLayer(surface, gains, REACHING, switching, 2, 2, Execution())
+    return IntegralSlidingModeLayer(make_surface(surface, gains), REACHING, switching, 2, 2)
 
 
 U0 = np.array([1.7, -2.3])
@@ -408,6 +407,10 @@ def test_surface_objects_match_eq12_and_eq23_and_their_T1(kind):
     close(surface.value(e, edot), surface_value(kind, g, e, edot))
     close(surface.nominal_rate(e, edot, eddot), surface_rate(kind, g, e, edot, eddot))
     close(surface.gain(e, edot), T1)
+    for sigma in (0.023, -0.61):  # the continuous reaching term of eq 17 that goes with the surface
+        r = REACHING
+        reach = r.linear_k * sigma if kind == "linear" else r.k3 * spow(sigma, r.p) + r.k4 * spow(sigma, r.q)
+        close(surface.reach(sigma, r), reach)
     for i in range(2):
         a, b, c = float(e[i]), float(edot[i]), float(eddot[i])
         close(surface.value(a, b), surface_value(kind, g, e, edot)[i])
