@@ -61,7 +61,9 @@ MODULES = {
     "ftismc_drake/systems/task_space.py": ["tests/test_plant.py", "tests/test_laws.py"],
     "ftismc_drake/systems/trajectory.py": ["tests/test_signals.py"],
     "ftismc_drake/systems/human_force.py": ["tests/test_signals.py"],
-    "ftismc_drake/systems/disturbance.py": ["tests/test_plant.py"],
+    "ftismc_drake/systems/disturbance.py": [
+        "tests/test_plant.py", "tests/test_signals.py::test_systems_check_their_parameters_at_construction",
+    ],
     "ftismc_drake/systems/admittance.py": ["tests/test_signals.py", "tests/test_properties.py"],
     "ftismc_drake/runs/metrics.py": ["tests/test_metrics.py", "tests/test_errors.py::test_saturation_is_reported_per_joint"],
 }

@@ -217,3 +217,11 @@ def test_systems_check_their_parameters_at_construction(two_link):
     for build, message in cases:
         with pytest.raises(ValueError, match=message):
             build()
+
+
+def test_human_force_refuses_ramps_that_do_not_fit_between_on_and_off(two_link):
+    S = np.eye(3)[[0, 2]]
+    HumanForce(two_link, "ee", [0, 0, 0], S, [5.0, 5.0], 1.0, 3.0, 1.0)  # t_off = t_on + 2 ramp: fits
+    for t_on, t_off, ramp in [(1.0, 2.9, 1.0), (4.0, 4.5, 0.3), (1.0, 3.0, 0.0)]:
+        with pytest.raises(ValueError, match=r"^HumanForce: needs ramp > 0 and t_off >= t_on \+ 2 ramp"):
+            HumanForce(two_link, "ee", [0, 0, 0], S, [5.0, 5.0], t_on, t_off, ramp)
