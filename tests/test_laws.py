@@ -16,6 +16,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.multibody.tree import JacobianWrtVariable
 
 from ftismc_drake.arms.plant import make_model_plant
+from ftismc_drake.systems import switching
 from ftismc_drake.systems.controllers import (
     BspGains,
     CtcGains,
@@ -440,3 +441,38 @@ def test_task_model_helpers():
     assert TASK.dim == 2
     with pytest.raises(FloatingPointError, match="non-finite"):
         kin.evaluate(np.array([0.5, np.nan, 0.0, 0.0]))
+
+
+def test_switching_helpers_on_floats_and_arrays_at_chosen_points():
+    """sign, sat(x/phi), [x]^a, its derivative and the C1 band function, each on the float path
+    the laws take and the array path post-processing takes, at points on both sides of every
+    branch (|x/phi| < 1, between 1 and 2, beyond 2; |x| inside and outside the band)."""
+    phi, a, b, delta = 0.2, 0.6, 1.4, 0.05
+    c1, c2 = np.linalg.solve([[delta, delta**2], [1.0, 2 * delta]], [delta**a, a * delta ** (a - 1)])
+    points = [-0.7, -0.3, -0.2, -0.1, -0.05, -0.01, 0.0, 0.01, 0.05, 0.1, 0.2, 0.3, 0.7]
+    for x in points:
+        r = x / phi
+        expected_sat = 1.0 if r > 1 else (-1.0 if r < -1 else r)
+        band = abs(x) <= delta
+        expected = {
+            "sign": (x > 0) - (x < 0),
+            "sat": expected_sat,
+            "sig": np.sign(x) * abs(x) ** a,
+            "dsig": b * abs(x) ** (b - 1),
+            "c1": c1 * x + c2 * x * abs(x) if band else np.sign(x) * abs(x) ** a,
+            "dc1": c1 + 2 * c2 * abs(x) if band else a * abs(x) ** (a - 1),
+        }
+        for value in (x, np.array([x])):
+            got = {
+                "sign": switching.sign(value), "sat": switching.saturation(value, phi),
+                "sig": switching.sig(value, a), "dsig": switching.sig_derivative(value, b),
+                "c1": switching.sig_c1(value, a, delta), "dc1": switching.sig_c1_derivative(value, a, delta),
+            }
+            for name, v in got.items():
+                assert np.ravel(v)[0] == pytest.approx(expected[name], rel=1e-12, abs=1e-15), (name, x)
+        assert switching.switch(x, "saturation", phi) == pytest.approx(expected_sat, abs=1e-15)
+        assert switching.switch(x, "sign", phi) == expected["sign"]
+        assert switching.switch(x, "super_twisting", phi) == expected["sign"]  # its sign channel
+    assert switching.sig_derivative(0.0, a) == np.inf and switching.sig_derivative(0.0, b) == 0.0
+    assert np.isnan(switching.sign(np.nan)) and np.isnan(switching.sig(np.nan, a))
+    assert switching.SWITCHING_KINDS == ("sign", "saturation", "super_twisting")
