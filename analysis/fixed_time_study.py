@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import io
 import sys
 import time
 from pathlib import Path
@@ -45,26 +44,26 @@ import numpy as np
 
 from ftismc_drake.arms.plant import make_model_plant
 from ftismc_drake.station.diagram import desired_trajectory, task_selection
+from ftismc_drake.station.preflight import arm_reach
 from ftismc_drake.systems.controllers.surfaces import make_surface
 from ftismc_drake.systems.controllers import LAYERS, split_name
 from ftismc_drake.runs.io import atomic_write_text, save_figure, write_json
 from ftismc_drake.runs.metrics import settling_time
 from ftismc_drake.runs.parallel import run_jobs
 from ftismc_drake.systems.task_space import smallest_singular_value
-from ftismc_drake.station.scenario import Scenario, dump_scenario, load_scenario
+from ftismc_drake.station.scenario import Scenario, apply_overrides, dump_scenario, load_scenario
 from ftismc_drake.systems.task_space import AXIS_INDEX, TaskKinematics
+from ftismc_drake.util.formatting import csv_text, first_line
 
 
 def study_scenario(base: Scenario, duration: float) -> Scenario:
     """The paper's scenario without the human push, with the task origin pinned."""
-    from pydrake.common.yaml import yaml_load_typed
-
     plant = make_model_plant(base.arm.model)
     origin = [float(v) for v in task_selection(base, plant).origin]
     overrides = (f"duration: {duration!r}\n"
                  f"human: {{amplitudes: {[0.0] * base.task_dim}}}\n"
                  f"arm: {{task_origin: {origin}}}\n")
-    return yaml_load_typed(schema=Scenario, data=overrides, defaults=base)
+    return apply_overrides(base, overrides, source="the fixed-time study")
 
 
 def initial_conditions(scenario: Scenario, n: int, min_singular: float, seed: int = 7) -> list[dict]:
@@ -79,7 +78,7 @@ def initial_conditions(scenario: Scenario, n: int, min_singular: float, seed: in
     ref0 = desired_trajectory(scenario).evaluate(0.0)
     d = task.dim
     x_r0, xdot_r0 = ref0[:d], ref0[d : 2 * d]
-    reach = reach_of(plant, kin)
+    _, reach = arm_reach(kin, q_paper)  # the sum of the link lengths
     frame = plant.GetFrameByName(task.frame)
     rows = [AXIS_INDEX[a] for a in task.axes]  # world axes of the task coordinates
     rng = np.random.default_rng(seed)
@@ -117,17 +116,6 @@ def initial_conditions(scenario: Scenario, n: int, min_singular: float, seed: in
     return out
 
 
-def reach_of(plant, kin: TaskKinematics) -> float:
-    """The workspace size: the distance from the first moving joint to the end effector when
-    the arm is stretched straight (all joint angles zero)."""
-    ctx = plant.CreateDefaultContext()
-    plant.SetPositions(ctx, np.zeros(plant.num_positions()))
-    joint = next(plant.get_joint(i) for i in plant.GetJointIndices() if plant.get_joint(i).num_positions())
-    base = joint.frame_on_parent().CalcPoseInWorld(ctx).translation()
-    kin.position(np.zeros(plant.num_positions()))
-    return float(np.linalg.norm(kin.world_point() - base))
-
-
 def run_one(scenario_yaml: str, controller: str, q0: list[float], v0: list[float], band: float,
             s_bands: dict[str, float]) -> dict:
     """One closed-loop run from (q0, v0); returns the settling times (worker job)."""
@@ -141,7 +129,7 @@ def run_one(scenario_yaml: str, controller: str, q0: list[float], v0: list[float
     try:
         result = simulate(scenario, controller)
     except Exception as err:  # a run that fails is reported, not hidden
-        row.update(failed=f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}")
+        row.update(failed=f"{type(err).__name__}: {first_line(err)}")
         return row
     logs = result.logs
     plant = make_model_plant(scenario.arm.model)
@@ -179,15 +167,6 @@ def bounds_of(scenario: Scenario) -> dict:
 
 COLUMNS = ("ic", "controller", "target_norm", "e0_norm", "edot0_norm", "settling_e", "settling_s",
            "s_band", "max_abs_sigma", "max_abs_psi", "assumption1_holds", "final_abs_e", "max_abs_tau", "failed")
-
-
-def write_csv(path: Path, rows: list[dict]) -> None:
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, COLUMNS, extrasaction="ignore", lineterminator="\n")
-    writer.writeheader()
-    for row in rows:
-        writer.writerow({k: ("" if row.get(k) is None else row.get(k, "")) for k in COLUMNS})
-    atomic_write_text(path, buffer.getvalue())
 
 
 def plot(rows: list[dict], bounds: dict, controllers: list[str], band: float, duration: float):
@@ -269,7 +248,7 @@ def read_csv(path: Path) -> list[dict]:
                 if key in ("controller", "failed"):
                     row[key] = value
                 elif key == "assumption1_holds":
-                    row[key] = value == "True"
+                    row[key] = value.lower() == "true"
                 else:
                     row[key] = float(value) if value != "" else None
             rows.append(row)
@@ -337,7 +316,7 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(dict(row, ic=i // len(controllers), target_norm=ic["target_norm"]))
     out = Path(args.out)
     bounds = bounds_of(scenario)
-    write_csv(out / "fixed_time.csv", rows)
+    atomic_write_text(out / "fixed_time.csv", csv_text(COLUMNS, rows, float_spec=None))
     summary = {"bounds": bounds, "band_m": args.band, "s_bands": s_bands,
                "duration_s": args.duration, "initial_conditions": len(ics),
                "controllers": summarize(rows, controllers, bounds)}

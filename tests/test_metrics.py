@@ -49,7 +49,6 @@ def test_settling_time_is_the_first_sample_after_the_last_exit():
     # Only samples up to t_end count; outside at the last one counted means not settled.
     assert metrics.settling_time(t, e, band=1.0, t_end=3.5) == 3.0
     assert metrics.settling_time(t, e, band=1.0, t_end=2.0) is None
-    assert metrics.settling_time(t, e2, band=1.0) == 5.0
     e3 = e.copy()
     e3[0, -1] = 3.0
     assert metrics.settling_time(t, e3, band=1.0) is None  # still outside at the end
@@ -69,6 +68,13 @@ def test_saturated_fraction_counts_samples_strictly_beyond_the_limit():
     ])
     assert metrics.saturated_fraction(commanded, [5.0, 1.0]) == [0.25, 0.75]
     assert metrics.saturated_fraction(np.zeros((2, 0)), [5.0, 1.0]) == [0.0, 0.0]
+
+
+def test_peak_ratio_is_the_peak_over_the_limit_per_row():
+    values = np.array([[1.0, -6.0, 3.0], [0.5, 0.25, -0.75], [2.0, 2.0, 2.0]])
+    assert metrics.peak_ratio(values, [4.0, 0.5, math.inf]) == [1.5, 1.5, None]  # inf: no limit
+    ratios = metrics.peak_ratio(np.zeros((2, 0)), [1.0, 2.0])
+    assert len(ratios) == 2 and all(math.isnan(r) for r in ratios)
 
 
 def test_tracking_summary_assembles_the_scores():

@@ -32,6 +32,7 @@ DOMAINS = {
     "arm.q0": FINITE,
     "arm.v0": FINITE,
     "arm.torque_limit": POSITIVE,
+    "arm.velocity_limit": POSITIVE,
     "mismatch.mass_error_percent": ("x > -100", [-100.0, NAN, INF]),
     "mismatch.length_error_percent": ("x > -100", [-100.0, NAN, INF]),
     "mismatch.payload_kg": NONNEGATIVE,
