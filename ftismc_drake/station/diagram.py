@@ -115,7 +115,9 @@ def add_world(builder: DiagramBuilder, scenario: Scenario, plant: MultibodyPlant
     if scenario.disturbance.enabled:
         d = scenario.disturbance
         dist = builder.AddNamedSystem(
-            "lumped_disturbance", LumpedDisturbance(plant.num_velocities(), d.joints, d.scale)
+            "lumped_disturbance",
+            LumpedDisturbance(plant.num_velocities(), d.joints, d.scale,
+                              [(p.start, p.end, p.torque) for p in d.pulses]),
         )
         builder.Connect(plant.get_state_output_port(), dist.get_input_port())
         builder.Connect(dist.get_output_port(), plant.get_applied_generalized_force_input_port())
@@ -155,6 +157,7 @@ def controller_spec(scenario: Scenario, model_plant: MultibodyPlant) -> Controll
         execution=execution_of(scenario),
         q_posture=tuple(scenario.gains.posture.q_posture or scenario.arm.q0),
         gains=effective_gains(scenario),
+        capture_s0=scenario.control.capture_s0,
     )
 
 
