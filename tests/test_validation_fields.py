@@ -9,10 +9,11 @@ fails `test_validate_rejects_each_out_of_range_value_by_name`.
 
 import copy
 import math
+import typing
 
 import pytest
 
-from ftismc_drake.station.scenario import Scenario, load_scenario
+from ftismc_drake.station.scenario import PulseConfig, Scenario, load_scenario
 from ftismc_drake.util.validation import ConfigError, _schema_fields
 
 NAN, INF = math.nan, math.inf
@@ -53,6 +54,9 @@ DOMAINS = {
     "admittance.stiffness": POSITIVE,
     "disturbance.joints": ("distinct joint indices", [[-1, 1], [1, 1]]),
     "disturbance.scale": FINITE,
+    "disturbance.pulses[0].start": NONNEGATIVE,
+    "disturbance.pulses[0].end": ("finite, > start", [NAN, INF, 0.5]),  # start = 1 (VALID_ELEMENTS)
+    "disturbance.pulses[0].torque": FINITE,
     "gains.pid.kp": POSITIVE,
     "gains.pid.kd": POSITIVE,
     "gains.pid.ki": NONNEGATIVE,
@@ -80,6 +84,7 @@ DOMAINS = {
     "gains.reaching.p": FRACTION,
     "gains.reaching.q": ABOVE_ONE,
     "gains.reaching.linear_k": POSITIVE,
+    "gains.reaching.t1_floor": POSITIVE,
     "gains.switching.kind": CHOICE,
     "gains.switching.rho": POSITIVE,
     "gains.switching.epsilon": NONNEGATIVE,
@@ -116,6 +121,7 @@ UNCHECKED = {
     "arm.ee_frame": "a frame name: checked against the loaded model when the diagram is built",
     # Booleans: Drake's typed YAML loader refuses anything but true/false.
     "disturbance.enabled": "boolean",
+    "control.capture_s0": "boolean",
     "safety.preflight": "boolean",
     "safety.monitor": "boolean",
     "simulator.use_error_control": "boolean",
@@ -130,13 +136,25 @@ EMPTY_LIST_LENGTH = 2
 PAPER = load_scenario()
 
 
+# A valid first element for each list of config dataclasses, so one field of it can be made
+# invalid (a new list of dataclasses without an entry here fails the test).
+VALID_ELEMENTS = {
+    "disturbance.pulses": lambda: PulseConfig(start=1.0, end=2.0, torque=[0.5, -0.5]),
+}
+
+
 def leaf_fields(schema=Scenario, prefix=""):
-    """{dotted path: type} of every leaf field, recursing through nested config types."""
+    """{dotted path: type} of every leaf field, recursing through nested config types and into
+    the element type of lists of them (as `path[0]`)."""
     out = {}
     for name, hint in _schema_fields(schema).items():
         path = f"{prefix}.{name}" if prefix else name
+        (item, *_) = typing.get_args(hint) or (None,)
         if _schema_fields(hint) is not None:
             out.update(leaf_fields(hint, path))
+        elif typing.get_origin(hint) is list and _schema_fields(item) is not None:
+            assert path in VALID_ELEMENTS, f"{path}: add a valid element to VALID_ELEMENTS"
+            out.update(leaf_fields(item, f"{path}[0]"))
         else:
             out[path] = hint
     return out
@@ -148,8 +166,15 @@ def with_value(path, bad):
     scenario = copy.deepcopy(PAPER)
     *parents, name = path.split(".")
     owner = scenario
+    walked = []
     for p in parents:
-        owner = getattr(owner, p)
+        if p.endswith("[0]"):
+            walked.append(p[:-3])
+            setattr(owner, p[:-3], [VALID_ELEMENTS[".".join(walked)]()])
+            owner = getattr(owner, p[:-3])[0]
+        else:
+            walked.append(p)
+            owner = getattr(owner, p)
     current = getattr(owner, name)
     if isinstance(current, list) and not isinstance(bad, list):
         value = list(current) or [1.0] * EMPTY_LIST_LENGTH
