@@ -13,6 +13,7 @@ def run_built(scenario, controller, duration):
     sim = Simulator(built.diagram)
     ApplySimulatorConfig(scenario.simulator, sim)
     ctx = sim.get_mutable_context()
+    built.seed(ctx)
     built.plant.SetPositionsAndVelocities(
         built.plant.GetMyMutableContextFromRoot(ctx), initial_state(scenario, built.plant.num_velocities())
     )

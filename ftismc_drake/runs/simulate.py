@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
+from ftismc_drake.runs.compliance import compliance_scores, force_scores
 from ftismc_drake.runs.metrics import saturated_fraction, tracking_summary
 from ftismc_drake.runs.uncertainty import lumped_uncertainty
 from ftismc_drake.station import preflight
@@ -19,6 +20,7 @@ from ftismc_drake.station.diagram import (
 )
 from ftismc_drake.station.scenario import Scenario
 from ftismc_drake.systems.monitor import RUN_FAILURES, describe
+from ftismc_drake.systems.sensing.faults import STATUS_NAMES
 
 
 @dataclass
@@ -70,6 +72,7 @@ def simulate(
     simulator = Simulator(built.diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
     context = simulator.get_mutable_context()
+    built.seed(context)
     plant_context = built.plant.GetMyMutableContextFromRoot(context)
     built.plant.SetPositionsAndVelocities(plant_context, initial_state(scenario, built.plant.num_velocities()))
     safety = scenario.safety
@@ -86,6 +89,7 @@ def simulate(
     scored = finite_prefix(logs) if failure else logs
     summary = summarize(scenario, built.controller_name, scored, duration)
     summary.update(assumption1(scenario, built, scored))
+    summary.update(sensing_summary(scenario, scored))
     summary.update(torque_saturation(scenario, logs))
     summary.update(
         steps=int(simulator.get_num_steps_taken()),
@@ -111,6 +115,40 @@ def finite_prefix(logs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
             good &= np.all(np.isfinite(value), axis=0)
     end = int(np.argmin(good)) if not np.all(good) else t.size
     return {key: (value[..., :end] if value.shape[-1] == t.size else value) for key, value in logs.items()}
+
+
+def sensing_summary(scenario: Scenario, logs: dict[str, np.ndarray]) -> dict:
+    """What the robot knew of the human's force and how well it rendered the admittance
+    (runs/compliance.py), and the force signal's faults (docs/sensing.md)."""
+    t, truth = logs["t"], logs["f_e"]
+    read = logs.get("f_sensed", truth)
+    adm = scenario.admittance
+    out = {"human_source": scenario.human.source, "sensing": scenario.sensing.force}
+    out.update(force_scores(t, truth, read))
+    out.update(compliance_scores(t, logs["x"], logs["x_r"], logs["x_d"], truth, adm.mass, adm.damping,
+                                 adm.stiffness, scenario.metrics.rmse_after))
+    if "sensor_status" in logs:
+        out["sensor_faults"] = fault_events(t, logs["sensor_status"][0], scenario.sensing.fault.policy)
+    return out
+
+
+def fault_events(t: np.ndarray, status: np.ndarray, policy: str) -> list[dict]:
+    """The intervals in which the fault guard flagged the force signal: kind, start, end (s)
+    and the policy applied."""
+    events = []
+    k = 0
+    while k < status.size:
+        code = int(status[k])
+        if code == 0:
+            k += 1
+            continue
+        end = k
+        while end + 1 < status.size and int(status[end + 1]) == code:
+            end += 1
+        events.append({"kind": STATUS_NAMES[code], "start_s": float(t[k]), "end_s": float(t[end]),
+                       "policy": policy})
+        k = end + 1
+    return events
 
 
 def torque_saturation(scenario: Scenario, logs: dict[str, np.ndarray]) -> dict:

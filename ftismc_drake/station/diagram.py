@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -14,7 +15,7 @@ from pydrake.multibody.plant import (
     MultibodyPlantConfig,
 )
 from pydrake.multibody.tree import FrameIndex
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import (
     LogVectorOutput,
     Multiplexer,
@@ -28,13 +29,17 @@ from ftismc_drake.arms.plant import (
     make_model_plant,
     set_joint_damping,
 )
-from ftismc_drake.station.scenario import Scenario
+from ftismc_drake.station.scenario import SCENARIOS_DIR, Scenario
 from ftismc_drake.systems.admittance import AdmittanceFilter
 from ftismc_drake.systems.controllers import Gains, make_controller, split_name
 from ftismc_drake.systems.controllers.base import Execution
 from ftismc_drake.systems.disturbance import LumpedDisturbance
 from ftismc_drake.systems.human_force import HumanForce
+from ftismc_drake.systems.human_sources import HumanArmModel, RecordedForce, read_force_csv
 from ftismc_drake.systems.monitor import MonitorLimits, RunMonitor
+from ftismc_drake.systems.sensing.faults import FaultGuard, SensorFault
+from ftismc_drake.systems.sensing.force_sensor import ForceTorqueSensor
+from ftismc_drake.systems.sensing.momentum_observer import MomentumObserver
 from ftismc_drake.systems.task_space import TaskKinematics, TaskSelection
 from ftismc_drake.systems.trajectory import DesiredTrajectory
 from ftismc_drake.util.validation import ConfigError
@@ -65,6 +70,13 @@ class BuiltDiagram:
     systems: dict = field(default_factory=dict)
     monitor: RunMonitor | None = None
 
+    def seed(self, root_context) -> None:
+        """Seeds the random sources in a root context of `diagram` (the F/T sensor's noise),
+        so a run is the same in every process; call before simulating."""
+        sensor = self.systems.get("force_sensor")
+        if sensor is not None:
+            sensor.seed_noise(root_context)
+
 
 def task_selection(scenario: Scenario, plant: MultibodyPlant) -> TaskSelection:
     """The task of the scenario; an empty task_origin is the initial end-effector position."""
@@ -78,14 +90,22 @@ def task_selection(scenario: Scenario, plant: MultibodyPlant) -> TaskSelection:
 
 def add_world(builder: DiagramBuilder, scenario: Scenario, plant: MultibodyPlant, task: TaskSelection) -> dict:
     """Adds what acts on the simulated arm besides its controller and connects it to `plant`:
-    the human push (eq 36, as a spatial force at the end effector) and, when enabled, the lumped
-    disturbance (eq 35). Returns {"human": HumanForce[, "disturbance": LumpedDisturbance]}; the
-    push's `task_force` output is left for the caller (the admittance filter)."""
+    the human's force (human.source: the eq 36 push, a recording or a human-arm model, as a
+    spatial force at the end effector) and, when enabled, the lumped disturbance (eq 35).
+    Returns {"human": the source[, "disturbance": LumpedDisturbance]}; the source's
+    `task_force` output is left for the caller (the admittance filter, through the sensing)."""
     a, h = scenario.arm, scenario.human
-    human = builder.AddNamedSystem(
-        "human_force",
-        HumanForce(plant, a.ee_frame, a.ee_point, task.selector(), h.amplitudes, h.t_on, h.t_off, h.ramp),
-    )
+    if h.source == "recorded":
+        times, forces = recorded_force(scenario)
+        source = RecordedForce(plant, a.ee_frame, a.ee_point, task.selector(), times, forces, h.recorded.time_offset)
+    elif h.source == "arm_model":
+        m = h.arm_model
+        source = HumanArmModel(plant, task, m.stiffness, m.damping, m.goal_times, m.goal_points, h.t_on, h.t_off, h.ramp)
+    else:
+        source = HumanForce(plant, a.ee_frame, a.ee_point, task.selector(), h.amplitudes, h.t_on, h.t_off, h.ramp)
+    human = builder.AddNamedSystem("human_force", source)
+    if human.HasInputPort("plant_state"):
+        builder.Connect(plant.get_state_output_port(), human.GetInputPort("plant_state"))
     builder.Connect(human.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
     world = {"human": human}
     if scenario.disturbance.enabled:
@@ -97,6 +117,64 @@ def add_world(builder: DiagramBuilder, scenario: Scenario, plant: MultibodyPlant
         builder.Connect(dist.get_output_port(), plant.get_applied_generalized_force_input_port())
         world["disturbance"] = dist
     return world
+
+
+def recorded_force(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """(times, forces) of human.recorded.file: as given, else a file shipped in scenarios/."""
+    name = scenario.human.recorded.file
+    path = Path(name)
+    if not path.is_file() and not path.is_absolute() and (SCENARIOS_DIR / path).is_file():
+        path = SCENARIOS_DIR / path
+    if not path.is_file():
+        raise ConfigError("human.recorded.file", f"no such file: {name} (nor in {SCENARIOS_DIR})")
+    try:
+        return read_force_csv(path, scenario.task_dim)
+    except ValueError as err:
+        raise ConfigError("human.recorded.file", str(err)) from None
+
+
+def add_sensing(builder: DiagramBuilder, scenario: Scenario, world: dict, plant: MultibodyPlant,
+                model_plant: MultibodyPlant, model_task: TaskSelection, tau_port) -> tuple[OutputPort, dict]:
+    """The force the admittance filter reads (sensing.force) and the systems that make it:
+    the true force, an F/T sensor's reading of it, or the momentum observer's estimate from
+    the measured joint state and the applied torque; then, with sensing.fault, the fault and
+    its guard. Returns (the port, {name: system})."""
+    sensing = scenario.sensing
+    port = world["human"].GetOutputPort("task_force")
+    systems = {}
+    if sensing.force == "sensor":
+        s = sensing.sensor
+        sensor = builder.AddNamedSystem(
+            "force_sensor", ForceTorqueSensor(s.rate_hz, s.noise_std, s.bias, s.cutoff_hz, s.seed)
+        )
+        builder.Connect(port, sensor.GetInputPort("true_force"))
+        port, systems["force_sensor"] = sensor.GetOutputPort("measured_force"), sensor
+    elif sensing.force == "observer":
+        o = sensing.observer
+        n = model_plant.num_velocities()
+        if len(o.gain) not in (1, n):
+            raise ConfigError("sensing.observer.gain", f"must have 1 or {n} entries for {scenario.arm.model}, got {len(o.gain)}")
+        known = o.subtract_disturbance and "disturbance" in world
+        observer = builder.AddNamedSystem(
+            "momentum_observer", MomentumObserver(model_plant, model_task, o.gain, with_known_torque=known,
+                                                  period=1.0 / o.rate_hz if o.rate_hz > 0 else 0.0)
+        )
+        builder.Connect(plant.get_state_output_port(), observer.GetInputPort("plant_state"))
+        builder.Connect(tau_port, observer.GetInputPort("generalized_force"))
+        if known:
+            builder.Connect(world["disturbance"].get_output_port(), observer.GetInputPort("known_torque"))
+        port, systems["momentum_observer"] = observer.GetOutputPort("force_estimate"), observer
+    f = sensing.fault
+    if f.kind != "none":
+        d = scenario.task_dim
+        fault = builder.AddNamedSystem("sensor_fault", SensorFault(d, f.kind, f.t_start, f.t_end, f.limit))
+        guard = builder.AddNamedSystem("fault_guard", FaultGuard(d, 1.0 / f.rate_hz, f.policy, f.limit, f.decay_time))
+        builder.Connect(port, fault.GetInputPort("force"))
+        builder.Connect(fault.GetOutputPort("measured"), guard.GetInputPort("measured"))
+        builder.Connect(fault.GetOutputPort("status"), guard.GetInputPort("status"))
+        port = guard.GetOutputPort("force")
+        systems.update(sensor_fault=fault, fault_guard=guard)
+    return port, systems
 
 
 def execution_of(scenario: Scenario) -> Execution:
@@ -183,7 +261,6 @@ def build_diagram(
         "admittance", AdmittanceFilter(adm.mass, adm.damping, adm.stiffness)
     )
     builder.Connect(traj.get_output_port(), admittance.GetInputPort("desired"))
-    builder.Connect(human.GetOutputPort("task_force"), admittance.GetInputPort("force"))
     builder.Connect(admittance.get_output_port(), ctrl.GetInputPort("reference"))
     builder.Connect(plant.get_state_output_port(), ctrl.GetInputPort("plant_state"))
 
@@ -196,8 +273,10 @@ def build_diagram(
         builder.Connect(tau_port, sat.get_input_port())
         tau_port = sat.get_output_port()
     builder.Connect(tau_port, plant.get_actuation_input_port())
+    force_port, sensing = add_sensing(builder, scenario, world, plant, model_plant, model_task, tau_port)
+    builder.Connect(force_port, admittance.GetInputPort("force"))
 
-    systems = {"trajectory": traj, "admittance": admittance, **world}
+    systems = {"trajectory": traj, "admittance": admittance, **world, **sensing}
 
     period = scenario.metrics.log_period
     sources = {
@@ -210,6 +289,12 @@ def build_diagram(
         # The arm's own forward dynamics, so Psi (uncertainty.py) needs no re-simulation.
         "vdot": plant.get_generalized_acceleration_output_port(),
     }
+    if sensing:  # the force the admittance filter reads, when it is not the true one
+        sources["f_sensed"] = force_port
+    if "fault_guard" in sensing:
+        sources["sensor_status"] = sensing["fault_guard"].GetOutputPort("status")
+    if human.HasOutputPort("goal"):
+        sources["x_goal"] = human.GetOutputPort("goal")
     if a.torque_limit:  # the commanded torque, before the actuators clip it
         sources["tau_cmd"] = ctrl.GetOutputPort("generalized_force")
     if ctrl.HasOutputPort("sliding_variable"):

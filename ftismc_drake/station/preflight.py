@@ -79,6 +79,24 @@ def _transition(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.
     return E[:n, :n], E[:n, n]
 
 
+def planned_force(scenario: Scenario, times: np.ndarray) -> np.ndarray:
+    """The human force known before the run (d x len(times)), N: the scripted push of eq 36 or
+    the recording. The arm model's force depends on the run, so it counts as zero here: the
+    check then covers the desired path only (docs/sensing.md)."""
+    h = scenario.human
+    d = scenario.task_dim
+    if h.source == "recorded":
+        from ftismc_drake.station.diagram import recorded_force  # the diagram's reader of the file
+
+        t, f = recorded_force(scenario)
+        t = t + h.recorded.time_offset
+        return np.array([np.interp(times, t, row) for row in f]) if times.size else np.zeros((d, 0))
+    if h.source == "arm_model":
+        return np.zeros((d, times.size))
+    shape = np.array([push_profile(float(t), h.t_on, h.t_off, h.ramp) for t in times])
+    return np.asarray(h.amplitudes, dtype=float)[:, None] * shape[None, :]
+
+
 def admittance_offset(scenario: Scenario, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """xi(t) = x_r - x_d at `times` (uniform, from 0), and max_t |xi_i| on the finer solver grid.
 
@@ -86,22 +104,21 @@ def admittance_offset(scenario: Scenario, times: np.ndarray) -> tuple[np.ndarray
     the exact transition matrix of each axis over steps h = dt / OFFSET_SUBSTEPS, the force
     taken at each step's midpoint. Returns (xi: d x len(times), peak: d).
     """
-    adm, h_cfg = scenario.admittance, scenario.human
+    adm = scenario.admittance
     d = scenario.task_dim
     dt = float(times[1] - times[0]) if times.size > 1 else scenario.safety.check_period
     h = dt / OFFSET_SUBSTEPS
     xi = np.zeros((d, times.size))
     peak = np.zeros(d)
     steps = (times.size - 1) * OFFSET_SUBSTEPS
-    force = np.array([push_profile((k + 0.5) * h, h_cfg.t_on, h_cfg.t_off, h_cfg.ramp) for k in range(steps)])
+    force = planned_force(scenario, (np.arange(steps) + 0.5) * h)
     for i in range(d):
         km, kb, kk = adm.mass[i], adm.damping[i], adm.stiffness[i]
         Phi, Gam = _transition(np.array([[0.0, 1.0], [-kk / km, -kb / km]]), np.array([0.0, 1.0 / km]), h)
         z = np.zeros(2)
-        a = h_cfg.amplitudes[i]
         path = np.empty(steps)
         for k in range(steps):
-            z = Phi @ z + Gam * (a * force[k])
+            z = Phi @ z + Gam * force[i, k]
             path[k] = z[0]
         xi[i, 1:] = path[OFFSET_SUBSTEPS - 1 :: OFFSET_SUBSTEPS]
         peak[i] = np.max(np.abs(path)) if steps else 0.0

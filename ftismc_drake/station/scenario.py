@@ -14,6 +14,7 @@ from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from ftismc_drake.systems.controllers import Gains
 from ftismc_drake.systems.controllers.base import MODES
+from ftismc_drake.systems.sensing.faults import FAULT_KINDS, FAULT_POLICIES
 from ftismc_drake.systems.task_space import AXIS_INDEX
 from ftismc_drake.util.validation import (
     ConfigError,
@@ -86,18 +87,194 @@ class TrajectoryConfig:
     e2: list[float] = field(default_factory=lambda: [0.0, 1.0])
 
 
+HUMAN_SOURCES = ("scripted", "recorded", "arm_model")
+
+
+@dataclass
+class RecordedForceConfig:
+    """A recorded human force, played back (human.source "recorded"; docs/sensing.md).
+
+    file: CSV with a header row and columns t (s), then one force column per task axis (N);
+        a bare file name is looked up in ftismc_drake/scenarios/ when not found as given.
+    time_offset: simulated time at which the recording's t = 0 plays, s.
+    The force is linear between samples and holds the first/last sample outside the recording.
+    """
+
+    file: str = "recorded_push.csv"
+    time_offset: float = 0.0
+
+
+@dataclass
+class HumanArmConfig:
+    """A compliant human arm that guides the end effector (human.source "arm_model"):
+    f_h = g(t) (K_h (x_goal(t) - x) - B_h xdot), g the contact gate (docs/sensing.md).
+
+    stiffness: K_h per task axis, N/m.  damping: B_h per task axis, N s/m.
+    goal_times: times of the intention targets, s (increasing).
+    goal_points: the intention target x_goal at each goal time, task coordinates, m; linear in
+        between, held before the first and after the last.
+    The gate g(t) is eq 36's shape scaled to 1 with human.t_on, t_off and ramp: the human takes
+    hold of the end effector at t_on and lets go at t_off.
+    """
+
+    stiffness: list[float] = field(default_factory=lambda: [300.0, 300.0])
+    damping: list[float] = field(default_factory=lambda: [20.0, 20.0])
+    goal_times: list[float] = field(default_factory=lambda: [10.0, 15.5, 21.0])
+    goal_points: list[list[float]] = field(
+        default_factory=lambda: [[0.04, -0.13], [0.0, 0.0], [-0.1, 0.0]]
+    )
+
+
 @dataclass
 class HumanForceConfig:
-    """The human push of eq 36: f_e = a (1 - cos) ramp, 2a hold, (1 + cos) release.
+    """The human's force on the end effector.
 
-    amplitudes: a_i per task axis, N (the push peaks at 2 a_i); the paper gives none.
-    t_on: push starts, s.  t_off: push has ended, s.  ramp: rise and fall time, s.
+    source: "scripted" (eq 36: f_e = a (1 - cos) ramp, 2a hold, (1 + cos) release),
+        "recorded" (human.recorded) or "arm_model" (human.arm_model).
+    amplitudes: a_i per task axis, N (the scripted push peaks at 2 a_i); the paper gives none.
+    t_on: push starts, s.  t_off: push has ended, s.  ramp: rise and fall time, s (also the
+        arm model's contact gate).
     """
 
     amplitudes: list[float] = field(default_factory=lambda: [5.0, 5.0])
     t_on: float = 10.0
     t_off: float = 21.0
     ramp: float = 1.0
+    source: str = "scripted"
+    recorded: RecordedForceConfig = field(default_factory=RecordedForceConfig)
+    arm_model: HumanArmConfig = field(default_factory=HumanArmConfig)
+
+    def validate(self, prefix: str, d: int) -> None:
+        require_choice(f"{prefix}.source", self.source, HUMAN_SOURCES)
+        require_length(f"{prefix}.amplitudes", self.amplitudes, d)
+        require_finite(f"{prefix}.amplitudes", self.amplitudes)
+        require_positive(f"{prefix}.ramp", self.ramp)
+        require_nonnegative(f"{prefix}.t_on", self.t_on)
+        if not self.t_off >= self.t_on + 2 * self.ramp:
+            raise ConfigError(f"{prefix}.t_off", f"must be >= t_on + 2 ramp = {self.t_on + 2 * self.ramp}, got {self.t_off}")
+        require_finite(f"{prefix}.recorded.time_offset", [self.recorded.time_offset])
+        if self.source != "arm_model":  # the settings of a source not chosen are not checked
+            return
+        m = self.arm_model
+        for name in ("stiffness", "damping"):
+            require_length(f"{prefix}.arm_model.{name}", getattr(m, name), d)
+            require_nonnegative(f"{prefix}.arm_model.{name}", getattr(m, name))
+        if not m.goal_times:
+            raise ConfigError(f"{prefix}.arm_model.goal_times", "must have at least one time")
+        if any(b <= a for a, b in zip(m.goal_times, m.goal_times[1:])):
+            raise ConfigError(f"{prefix}.arm_model.goal_times", f"must increase, got {m.goal_times}")
+        require_length(f"{prefix}.arm_model.goal_points", m.goal_points, len(m.goal_times))
+        for k, point in enumerate(m.goal_points):
+            require_length(f"{prefix}.arm_model.goal_points[{k}]", point, d)
+            require_finite(f"{prefix}.arm_model.goal_points[{k}]", point)
+
+
+SENSING_MODES = ("truth", "sensor", "observer")
+
+
+@dataclass
+class ForceSensorConfig:
+    """A wrist force/torque sensor (sensing.force "sensor"; docs/sensing.md).
+
+    rate_hz: sample rate, Hz.  noise_std: standard deviation of the white Gaussian noise per
+    task axis, N.  bias: constant offset per task axis, N.  cutoff_hz: corner frequency of the
+    sensor's first-order digital low-pass filter, Hz.  seed: seed of the noise generator.
+    """
+
+    rate_hz: float = 1000.0
+    noise_std: list[float] = field(default_factory=lambda: [0.2, 0.2])
+    bias: list[float] = field(default_factory=lambda: [0.3, -0.2])
+    cutoff_hz: float = 30.0
+    seed: int = 1
+
+
+@dataclass
+class ObserverConfig:
+    """The generalized-momentum observer (sensing.force "observer"; docs/sensing.md).
+
+    gain: K_O per joint, 1/s (one number for all joints, or one per joint); the estimate is
+        a first-order lag of the true external torque with time constant 1/K_O.
+    subtract_disturbance: subtract the lumped disturbance of eq 35 from the observer's
+        residual, as a cobot subtracts its identified friction model (here exact); false means
+        the observer reports it as external force: it cannot tell it from the human, and on
+        the paper's arm it is up to ~40 N in task space, which the admittance then follows.
+    rate_hz: the observer's sample rate, Hz, as on a robot's controller (0: continuous).
+    """
+
+    gain: list[float] = field(default_factory=lambda: [50.0])
+    subtract_disturbance: bool = True
+    rate_hz: float = 1000.0
+
+
+@dataclass
+class SensorFaultConfig:
+    """A fault of the force signal the admittance filter reads (docs/sensing.md).
+
+    kind: "none", "dropout" (no new samples), "saturation" (clipped at +-limit) or "nan".
+    t_start, t_end: the fault's window, s.  limit: the sensor's range per task axis, N: the
+        "saturation" fault clips the signal there, and the guard flags any sample at or beyond
+        it as saturated.
+    policy: what the robot does with missing or NaN samples: "hold" (the last good value),
+        "decay" (the last good value decaying to zero with time constant decay_time, s) or
+        "stop" (stop the run with a diagnostic; saturation stops it too).
+    rate_hz: rate at which the guard reads the signal, Hz.
+    """
+
+    kind: str = "none"
+    t_start: float = 12.0
+    t_end: float = 13.0
+    limit: list[float] = field(default_factory=lambda: [50.0, 50.0])
+    policy: str = "hold"
+    decay_time: float = 0.1
+    rate_hz: float = 1000.0
+
+
+@dataclass
+class SensingConfig:
+    """Which force the admittance filter reads; the arm always feels the true one.
+
+    force: "truth" (the exact human force; the paper), "sensor" (sensing.sensor) or
+        "observer" (estimated from joint signals, sensing.observer).
+    """
+
+    force: str = "truth"
+    sensor: ForceSensorConfig = field(default_factory=ForceSensorConfig)
+    observer: ObserverConfig = field(default_factory=ObserverConfig)
+    fault: SensorFaultConfig = field(default_factory=SensorFaultConfig)
+
+    def validate(self, prefix: str, d: int) -> None:
+        require_choice(f"{prefix}.force", self.force, SENSING_MODES)
+        if self.force == "sensor":  # the settings of a mode not chosen are not checked
+            self._validate_sensor(prefix, d)
+        require_positive(f"{prefix}.observer.gain", self.observer.gain)
+        require_nonnegative(f"{prefix}.observer.rate_hz", self.observer.rate_hz)
+        if self.observer.rate_hz > 0 and max(self.observer.gain) >= 2.0 * self.observer.rate_hz:
+            raise ConfigError(f"{prefix}.observer.gain", f"must be < 2 rate_hz = {2 * self.observer.rate_hz} (sampled observer), got {self.observer.gain}")
+        f = self.fault
+        require_choice(f"{prefix}.fault.kind", f.kind, FAULT_KINDS)
+        require_choice(f"{prefix}.fault.policy", f.policy, FAULT_POLICIES)
+        if f.kind == "none":
+            return
+        require_nonnegative(f"{prefix}.fault.t_start", f.t_start)
+        if not f.t_end > f.t_start:
+            raise ConfigError(f"{prefix}.fault.t_end", f"must be > t_start = {f.t_start}, got {f.t_end}")
+        require_length(f"{prefix}.fault.limit", f.limit, d)
+        require_positive(f"{prefix}.fault.limit", f.limit)
+        require_positive(f"{prefix}.fault.decay_time", f.decay_time)
+        require_positive(f"{prefix}.fault.rate_hz", f.rate_hz)
+
+    def _validate_sensor(self, prefix: str, d: int) -> None:
+        s = self.sensor
+        require_positive(f"{prefix}.sensor.rate_hz", s.rate_hz)
+        require_length(f"{prefix}.sensor.noise_std", s.noise_std, d)
+        require_nonnegative(f"{prefix}.sensor.noise_std", s.noise_std)
+        require_length(f"{prefix}.sensor.bias", s.bias, d)
+        require_finite(f"{prefix}.sensor.bias", s.bias)
+        require_positive(f"{prefix}.sensor.cutoff_hz", s.cutoff_hz)
+        if not s.cutoff_hz < s.rate_hz / 2:
+            raise ConfigError(f"{prefix}.sensor.cutoff_hz", f"must be below the Nyquist rate {s.rate_hz / 2} Hz, got {s.cutoff_hz}")
+        if s.seed < 0:
+            raise ConfigError(f"{prefix}.sensor.seed", f"must be >= 0, got {s.seed}")
 
 
 @dataclass
@@ -218,6 +395,7 @@ class Scenario:
     mismatch: MismatchConfig = field(default_factory=MismatchConfig)
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
     human: HumanForceConfig = field(default_factory=HumanForceConfig)
+    sensing: SensingConfig = field(default_factory=SensingConfig)
     admittance: AdmittanceConfig = field(default_factory=AdmittanceConfig)
     disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
     gains: Gains = field(default_factory=Gains)
@@ -261,12 +439,8 @@ class Scenario:
             require_length(f"trajectory.{name}", getattr(t, name), d)
         require_nonnegative("trajectory.radius", t.radius)
         require_nonnegative("trajectory.rate", t.rate)
-        h = self.human
-        require_length("human.amplitudes", h.amplitudes, d)
-        require_positive("human.ramp", h.ramp)
-        require_nonnegative("human.t_on", h.t_on)
-        if not h.t_off >= h.t_on + 2 * h.ramp:
-            raise ConfigError("human.t_off", f"must be >= t_on + 2 ramp = {h.t_on + 2 * h.ramp}, got {h.t_off}")
+        self.human.validate("human", d)
+        self.sensing.validate("sensing", d)
         for name in ("mass", "damping", "stiffness"):
             value = getattr(self.admittance, name)
             require_length(f"admittance.{name}", value, d)
@@ -283,7 +457,6 @@ class Scenario:
         require_choice("simulator.integration_scheme", self.simulator.integration_scheme, GetIntegrationSchemes())
         require_finite("arm.q0", a.q0)
         require_finite("arm.v0", a.v0)
-        require_finite("human.amplitudes", h.amplitudes)
         require_finite("disturbance.scale", self.disturbance.scale)
         self.safety.validate("safety")
         self.gains.validate("gains")
