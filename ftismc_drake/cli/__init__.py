@@ -21,6 +21,7 @@ COMMANDS = {
     "bench": "benchmark every controller against Drake's C++ InverseDynamicsController",
     "sweep": "run a grid or random sweep over scenario fields",
     "plot": "redraw the standard figures from a saved log.npz",
+    "live": "a real-time run in Meshcat with sliders for the human force",
 }
 
 

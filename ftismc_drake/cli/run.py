@@ -50,5 +50,9 @@ def main(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return 1
     rmse = ", ".join(f"{v:.3e}" for v in s["rmse"])
-    print(f"{name}: rmse [{rmse}] m, settling {s['settling_time']} s, wall {s['wall_s']} s -> {out}")
+    compliance = ", ".join(f"{v:.3e}" for v in s["compliance_rmse"] if v is not None)
+    force = s["force_estimate_rmse"]
+    sensed = f", force estimate rmse [{', '.join(f'{v:.3g}' for v in force)}] N" if force and s["sensing"] != "truth" else ""
+    print(f"{name}: rmse [{rmse}] m, compliance rmse [{compliance}] m{sensed}, settling {s['settling_time']} s, "
+          f"wall {s['wall_s']} s -> {out}")
     return 0

@@ -46,7 +46,7 @@ from ftismc_drake.systems.controllers import (
 from ftismc_drake.systems.controllers.base import Execution
 from ftismc_drake.systems.disturbance import LumpedDisturbance
 from ftismc_drake.systems.human_force import HumanForce
-from ftismc_drake.systems.human_sources import HumanArmModel, RecordedForce, read_force_csv
+from ftismc_drake.systems.human_sources import HumanArmModel, LiveForce, RecordedForce, read_force_csv
 from ftismc_drake.systems.monitor import MonitorLimits, RunMonitor
 from ftismc_drake.systems.sensing.faults import FaultGuard, SensorFault
 from ftismc_drake.systems.sensing.force_sensor import ForceTorqueSensor
@@ -99,14 +99,20 @@ def task_selection(scenario: Scenario, plant: MultibodyPlant) -> TaskSelection:
     return TaskSelection(a.ee_frame, tuple(a.ee_point), tuple(a.task_axes), origin)
 
 
-def add_world(builder: DiagramBuilder, scenario: Scenario, plant: MultibodyPlant, task: TaskSelection) -> dict:
+def add_world(builder: DiagramBuilder, scenario: Scenario, plant: MultibodyPlant, task: TaskSelection,
+              meshcat=None) -> dict:
     """Adds what acts on the simulated arm besides its controller and connects it to `plant`:
     the human's force (human.source: the eq 36 push, a recording or a human-arm model, as a
     spatial force at the end effector) and, when enabled, the lumped disturbance (eq 35).
     Returns {"human": the source[, "disturbance": LumpedDisturbance]}; the source's
-    `task_force` output is left for the caller (the admittance filter, through the sensing)."""
+    `task_force` output is left for the caller (the admittance filter, through the sensing).
+    `meshcat`: the Meshcat whose sliders set the force of human.source "sliders"."""
     a, h = scenario.arm, scenario.human
-    if h.source == "recorded":
+    if h.source == "sliders":
+        if meshcat is None:
+            raise ConfigError("human.source", "sliders needs a Meshcat to read them from (ftismc live)")
+        source = LiveForce(plant, task, meshcat, h.slider_limit)
+    elif h.source == "recorded":
         times, forces = recorded_force(scenario)
         source = RecordedForce(plant, a.ee_frame, a.ee_point, task.selector(), times, forces, h.recorded.time_offset)
     elif h.source == "arm_model":
@@ -272,6 +278,7 @@ def build_diagram(
     *,
     builder: DiagramBuilder | None = None,
     before_build: BeforeBuild | None = None,
+    meshcat=None,
 ) -> BuiltDiagram:
     """The full closed loop: trajectory -> admittance -> controller -> arm, with the human push,
     the lumped disturbance, the run monitor and one logger for every signal. `controller` is a
@@ -320,7 +327,7 @@ def build_diagram(
     builder.AddNamedSystem("controller", ctrl)
 
     traj = builder.AddNamedSystem("desired_trajectory", desired_trajectory(scenario))
-    world = add_world(builder, scenario, plant, task)
+    world = add_world(builder, scenario, plant, task, meshcat)
     human = world["human"]
     adm = scenario.admittance
     admittance = builder.AddNamedSystem(

@@ -81,8 +81,8 @@ def _transition(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.
 
 def planned_force(scenario: Scenario, times: np.ndarray) -> np.ndarray:
     """The human force known before the run (d x len(times)), N: the scripted push of eq 36 or
-    the recording. The arm model's force depends on the run, so it counts as zero here: the
-    check then covers the desired path only (docs/sensing.md)."""
+    the recording. The arm model's and the sliders' force depend on the run, so they count as
+    zero here: the check then covers the desired path only (docs/sensing.md)."""
     h = scenario.human
     d = scenario.task_dim
     if h.source == "recorded":
@@ -91,7 +91,7 @@ def planned_force(scenario: Scenario, times: np.ndarray) -> np.ndarray:
         t, f = recorded_force(scenario)
         t = t + h.recorded.time_offset
         return np.array([np.interp(times, t, row) for row in f]) if times.size else np.zeros((d, 0))
-    if h.source == "arm_model":
+    if h.source in ("arm_model", "sliders"):
         return np.zeros((d, times.size))
     shape = np.array([push_profile(float(t), h.t_on, h.t_off, h.ramp) for t in times])
     return np.asarray(h.amplitudes, dtype=float)[:, None] * shape[None, :]

@@ -87,7 +87,7 @@ class TrajectoryConfig:
     e2: list[float] = field(default_factory=lambda: [0.0, 1.0])
 
 
-HUMAN_SOURCES = ("scripted", "recorded", "arm_model")
+HUMAN_SOURCES = ("scripted", "recorded", "arm_model", "sliders")
 
 
 @dataclass
@@ -130,7 +130,8 @@ class HumanForceConfig:
     """The human's force on the end effector.
 
     source: "scripted" (eq 36: f_e = a (1 - cos) ramp, 2a hold, (1 + cos) release),
-        "recorded" (human.recorded) or "arm_model" (human.arm_model).
+        "recorded" (human.recorded), "arm_model" (human.arm_model) or "sliders" (set live
+        in Meshcat: `ftismc live`, +-slider_limit N per task axis).
     amplitudes: a_i per task axis, N (the scripted push peaks at 2 a_i); the paper gives none.
     t_on: push starts, s.  t_off: push has ended, s.  ramp: rise and fall time, s (also the
         arm model's contact gate).
@@ -141,6 +142,7 @@ class HumanForceConfig:
     t_off: float = 21.0
     ramp: float = 1.0
     source: str = "scripted"
+    slider_limit: float = 20.0
     recorded: RecordedForceConfig = field(default_factory=RecordedForceConfig)
     arm_model: HumanArmConfig = field(default_factory=HumanArmConfig)
 
@@ -153,6 +155,7 @@ class HumanForceConfig:
         if not self.t_off >= self.t_on + 2 * self.ramp:
             raise ConfigError(f"{prefix}.t_off", f"must be >= t_on + 2 ramp = {self.t_on + 2 * self.ramp}, got {self.t_off}")
         require_finite(f"{prefix}.recorded.time_offset", [self.recorded.time_offset])
+        require_positive(f"{prefix}.slider_limit", self.slider_limit)
         if self.source != "arm_model":  # the settings of a source not chosen are not checked
             return
         m = self.arm_model

@@ -160,3 +160,55 @@ class HumanArmModel(Diagram):
         builder.ExportOutput(goal.get_output_port(), "goal")
         builder.BuildInto(self)
         self.impedance = arm
+
+
+class SliderForce(LeafSystem):
+    """The human force set live by Meshcat sliders (one per task axis, newtons), read every
+    `period` like a joystick and held in between (reading it at every derivative evaluation
+    would make the force change inside an integration step).
+
+    Output `task_force` (d), N; discrete state: the last reading.
+    """
+
+    def __init__(self, meshcat, names, period: float = 0.01):
+        super().__init__()
+        if not period > 0:
+            raise ValueError(f"period must be > 0, got {period}")
+        self._meshcat, self.names = meshcat, list(names)
+        d = len(self.names)
+        state = self.DeclareDiscreteState(d)
+        self.DeclarePeriodicDiscreteUpdateEvent(float(period), 0.0, self._read)
+        self.DeclareInitializationDiscreteUpdateEvent(self._read)
+        self.DeclareStateOutputPort("task_force", state)
+
+    def read(self) -> np.ndarray:
+        return np.array([self._meshcat.GetSliderValue(name) for name in self.names])
+
+    def _read(self, context: Context, discrete_state) -> None:
+        discrete_state.set_value(0, self.read())
+
+
+class LiveForce(Diagram):
+    """`SliderForce` with the port contract of `HumanForce` (`task_force`, `spatial_forces`).
+
+    meshcat: a `pydrake.geometry.Meshcat`; the sliders "human force <axis> (N)" are added to
+    it with range +-limit N, step 0.1 N, starting at 0.
+    """
+
+    def __init__(self, plant: MultibodyPlant, task: TaskSelection, meshcat, limit: float = 20.0,
+                 period: float = 0.01):
+        super().__init__()
+        if not limit > 0:
+            raise ValueError(f"limit must be > 0, got {limit}")
+        self.slider_names = [f"human force {axis} (N)" for axis in task.axes]
+        for name in self.slider_names:
+            meshcat.AddSlider(name, -float(limit), float(limit), 0.1, 0.0)
+        builder = DiagramBuilder()
+        sliders = builder.AddNamedSystem("sliders", SliderForce(meshcat, self.slider_names, period))
+        spatial = builder.AddNamedSystem(
+            "to_spatial_force", TaskForceToSpatialForces(plant, task.frame, task.point, task.selector())
+        )
+        builder.Connect(sliders.get_output_port(), spatial.GetInputPort("task_force"))
+        builder.ExportOutput(sliders.get_output_port(), "task_force")
+        builder.ExportOutput(spatial.GetOutputPort("spatial_forces"), "spatial_forces")
+        builder.BuildInto(self)
