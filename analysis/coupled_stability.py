@@ -11,9 +11,11 @@ admittance filter reads the momentum observer's estimate (sensing.force observer
 paper). Each run is classed from the end effector over the last two seconds:
   settled     the oscillation (standard deviation of x about its mean over the last 0.5 s)
               is below 1 mm;
-  oscillating above 1 mm but not growing (last 0.5 s no larger than the 0.5 s before);
+  oscillating above 1 mm but not growing (last 0.5 s no larger than the 0.5 s before:
+              sustained or slowly decaying);
   unstable    growing, or the run stopped (monitor: singular or non-finite).
-Writes DIR/coupled_stability.csv, DIR/coupled_stability.md and DIR/coupled_stability.png.
+Writes DIR/coupled_stability.csv, DIR/coupled_stability.md and DIR/coupled_stability.png
+(each finished run also to DIR/coupled_stability.partial.jsonl; --from-partial redraws from it).
 A linear prediction for comparison: eq 10 coupled to the arm model with the estimate lagged
 by the observer (first order, 1/K_O) plus one sample, the arm tracking x_r exactly; its
 roots say stable or not (column "linear").
@@ -24,6 +26,7 @@ from __future__ import annotations
 import argparse
 import csv
 import itertools
+import json
 import sys
 from pathlib import Path
 
@@ -33,8 +36,8 @@ from ftismc_drake.runs.parallel import run_jobs
 from ftismc_drake.runs.simulate import simulate
 from ftismc_drake.station.scenario import apply_overrides, load_scenario
 
-STIFFNESS = [100.0, 300.0, 1000.0, 3000.0]  # K_h, N/m
-ADMITTANCE = [(5.0, 20.0), (20.0, 20.0), (5.0, 80.0), (20.0, 80.0)]  # (k_m kg, k_b N s/m)
+STIFFNESS = [300.0, 1000.0, 3000.0]  # K_h, N/m
+ADMITTANCE = [(20.0, 20.0), (20.0, 80.0), (5.0, 20.0)]  # (k_m kg, k_b N s/m)
 HUMAN_DAMPING = 10.0
 OBSERVER_GAIN = 50.0
 SETTLED = 1e-3  # m
@@ -119,20 +122,42 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="results/coupled_stability")
     parser.add_argument("--scenario", default="paper.yaml")
-    parser.add_argument("--duration", type=float, default=4.0)
+    parser.add_argument("--duration", type=float, default=3.5)
     parser.add_argument("--workers", type=int, default=None)
     parser.add_argument("--controllers", default="ctc,ismc_bsp,ftismc_bsp")
+    parser.add_argument("--from-partial", action="store_true",
+                        help="only redraw the table and map from DIR/coupled_stability.partial.jsonl")
     args = parser.parse_args(argv)
     controllers = args.controllers.split(",")
+    if args.from_partial:
+        rows = [json.loads(line) for line in (Path(args.out) / "coupled_stability.partial.jsonl").read_text().splitlines()]
+        write_outputs(rows, controllers, Path(args.out))
+        return 0
+    # The paper's admittance first, every controller at each point: a study stopped early
+    # has compared the controllers where it matters most.
     jobs = [(args.scenario, c, k, m, b, args.duration)
-            for c, k, (m, b) in itertools.product(controllers, STIFFNESS, ADMITTANCE)]
-    rows = run_jobs(one, jobs, workers=args.workers, on_done=lambda i, r: print(r, flush=True))
+            for (m, b), k, c in itertools.product(ADMITTANCE, STIFFNESS, controllers)]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    partial = out / "coupled_stability.partial.jsonl"
+    partial.write_text("")
+
+    def done(i, row):
+        print(row, flush=True)
+        with partial.open("a") as handle:
+            handle.write(json.dumps(row) + "\n")
+
+    rows = run_jobs(one, jobs, workers=args.workers, on_done=done)
     with (out / "coupled_stability.csv").open("w", newline="") as handle:
         writer = csv.DictWriter(handle, list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
+    write_outputs(rows, controllers, out)
+    return 0
+
+
+def write_outputs(rows: list[dict], controllers: list[str], out: Path) -> None:
+    """The table (markdown) and the map (PNG) of finished rows."""
     lines = ["| controller | K_h (N/m) | k_m (kg) | k_b (N s/m) | verdict | oscillation (mm) | linear model |",
              "|" + " --- |" * 7]
     lines += [f"| {r['controller']} | {r['k_h']:g} | {r['mass']:g} | {r['damping']:g} | {r['verdict']} | "
@@ -140,7 +165,6 @@ def main(argv: list[str] | None = None) -> int:
     (out / "coupled_stability.md").write_text("\n".join(lines) + "\n")
     plot(rows, controllers, out / "coupled_stability.png")
     print("\n".join(lines))
-    return 0
 
 
 if __name__ == "__main__":

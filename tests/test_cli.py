@@ -44,3 +44,18 @@ def test_console_script_runs(tmp_path):
     )
     assert proc.returncode == 0, proc.stderr
     assert "ftismc_bsp" in proc.stdout and (tmp_path / "summary.json").exists()
+
+
+def test_run_with_the_observer_reports_the_force_estimate(tmp_path, capsys):
+    out = tmp_path / "obs"
+    overrides = "{sensing: {force: observer}, human: {t_on: 0.5, t_off: 1.8, ramp: 0.4}}"
+    assert main(["run", "--controller", "ftismc_bsp", "--set", overrides, "--duration", "2.0", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["sensing"] == "observer" and 0 < max(summary["force_estimate_rmse"]) < 2.0
+    assert len(summary["compliance_rmse"]) == 2 and "f_sensed" in np.load(out / "log.npz").files
+    assert "force estimate rmse" in capsys.readouterr().out
+
+
+def test_bad_sensing_is_exit_status_2(capsys):
+    assert main(["run", "--controller", "ctc", "--set", "{sensing: {force: telepathy}}"]) == 2
+    assert "sensing.force" in capsys.readouterr().err
