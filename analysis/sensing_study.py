@@ -70,8 +70,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=None)
     parser.add_argument("--controllers", default="ctc,ismc_bsp,ftismc_bsp")
     parser.add_argument("--modes", default=",".join(MODES))
+    parser.add_argument("--pairs", default=None, metavar="CTRL:MODE,...",
+                        help="run only these (controller, sensing) pairs instead of the grid")
     args = parser.parse_args(argv)
-    jobs = [(c, m, args.duration) for c in args.controllers.split(",") for m in args.modes.split(",")]
+    if args.pairs:
+        jobs = [(*pair.split(":"), args.duration) for pair in args.pairs.split(",")]
+    else:
+        jobs = [(c, m, args.duration) for c in args.controllers.split(",") for m in args.modes.split(",")]
     rows = run_jobs(one, jobs, workers=args.workers,
                     on_done=lambda i, r: print(f"{r['controller']:>10} {r['sensing']:>12}: {r}", flush=True))
     out = Path(args.out)

@@ -7,7 +7,7 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.controllers import PidController
-from pydrake.systems.primitives import Adder, ConstantVectorSource, LogVectorOutput, Sine
+from pydrake.systems.primitives import Adder, ConstantVectorSource, LinearSystem, LogVectorOutput, Sine
 
 from ftismc_drake.arms.plant import add_arm, make_model_plant
 from ftismc_drake.runs.compliance import estimate_delay, force_scores, ideal_admittance_offset
@@ -25,9 +25,11 @@ TASK = TaskSelection("ee", (0.0, 0.0, 0.0), ("x", "z"), (0.0, 0.0))
 S = np.array([[1.0, 0, 0], [0, 0, 1.0]])
 
 
-def observed_swing(force, gain, period, drop_coriolis=False, duration=1.0):
+def observed_swing(force, gain, period, drop_coriolis=False, duration=1.0, chatter=0.0):
     """The two-link arm swinging under gravity, a joint torque and a constant force F at the
-    end effector; returns (t, f_hat) of a momentum observer on a separate model plant."""
+    end effector; returns (t, f_hat, v) of a momentum observer on a separate model plant.
+    chatter: amplitude (N m) of a torque that flips sign every `period`, held in between, as
+    a sampled sliding-mode controller's does."""
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.0), builder)
     add_arm(plant, "two_link.sdf")
@@ -41,11 +43,14 @@ def observed_swing(force, gain, period, drop_coriolis=False, duration=1.0):
     shake = builder.AddSystem(Sine([6.0, 3.0], [7.0, 11.0], [0.0, 1.0], 2))
     pd = builder.AddSystem(PidController([60.0, 30.0], [0.0, 0.0], [2.0, 1.0]))
     goal = builder.AddSystem(ConstantVectorSource([0.5236, 2.0944, 0.0, 0.0]))
-    torque = builder.AddSystem(Adder(2, 2))
+    torque = builder.AddSystem(Adder(3, 2))
     builder.Connect(plant.get_state_output_port(), pd.get_input_port_estimated_state())
     builder.Connect(goal.get_output_port(), pd.get_input_port_desired_state())
     builder.Connect(pd.get_output_port_control(), torque.get_input_port(0))
     builder.Connect(shake.get_output_port(0), torque.get_input_port(1))
+    flip = builder.AddSystem(LinearSystem(-np.eye(2), np.zeros((2, 1)), np.eye(2), np.zeros((2, 1)), period or 1e-3))
+    builder.Connect(builder.AddSystem(ConstantVectorSource([0.0])).get_output_port(), flip.get_input_port())
+    builder.Connect(flip.get_output_port(), torque.get_input_port(2))
     builder.Connect(torque.get_output_port(0), plant.get_actuation_input_port())
     observer = builder.AddSystem(MomentumObserver(make_model_plant("two_link.sdf"), TASK, [gain], period=period))
     if drop_coriolis:
@@ -58,6 +63,7 @@ def observed_swing(force, gain, period, drop_coriolis=False, duration=1.0):
     sim = Simulator(diagram)
     ctx = sim.get_mutable_context()
     plant.SetPositions(plant.GetMyMutableContextFromRoot(ctx), [0.5236, 2.0944])
+    flip.GetMyMutableContextFromRoot(ctx).SetDiscreteState([chatter, -chatter])
     sim.get_mutable_integrator().set_target_accuracy(1e-8)
     sim.AdvanceTo(duration)
     data = log.FindLog(ctx)
@@ -72,6 +78,10 @@ def test_momentum_observer_recovers_a_known_external_force(gain, period, bound):
     after = t >= 10.0 / gain + 2 * period
     err = np.max(np.linalg.norm(f_hat[:, after] - F[:, None], axis=0))
     assert err < bound * np.linalg.norm(F), err
+    if period > 0.0:  # a torque switching every sample: the observer integrates the torque held
+        t, f_hat, _ = observed_swing(F, gain, period, chatter=5.0)
+        err = np.max(np.linalg.norm(f_hat[:, after] - F[:, None], axis=0))
+        assert err < bound * np.linalg.norm(F), err
     if period == 0.0:  # without the C^T v term the same observer misses by far more
         _, wrong, _ = observed_swing(F, gain, period, drop_coriolis=True)
         assert np.max(np.linalg.norm(wrong[:, after] - F[:, None], axis=0)) > 10 * err

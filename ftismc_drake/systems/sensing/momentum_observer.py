@@ -21,11 +21,14 @@ class MomentumObserver(LeafSystem):
     tau_ext), taken with Drake's AutoDiffXd plant. The estimated task force is
     f_hat = pinv(J^T) r (least squares on a redundant arm).
 
-    With `period` h > 0 the observer runs as a robot's does, sampled: at t_k it forms
-    r_k = K_O (p_k - z_k) and f_hat_k, then z_{k+1} = z_k + h (tau_k + tau_known + tau_g +
-    C^T v_k + r_k) (forward Euler, stable for K_O h < 2), tau_k being the torque held over the
-    last period; the outputs hold r_k and f_hat_k until the next sample (a delay of one period).
-    With period 0 the integral state is continuous and the outputs are live.
+    With `period` h > 0 the observer runs as a robot's does, sampled: at t_k = k h (k >= 1)
+    it first integrates the period just ended, z_k = z_{k-1} + h (tau_[k-1,k) + tau_known +
+    tau_g + C^T v_k + r_{k-1}), with tau_[k-1,k) the torque the actuators held over it (its
+    input at t_k, exact for a zero-order-hold controller), then forms r_k = K_O (p_k - z_k) and
+    f_hat_k (stable for K_O h < 2). Integrating the next period with the last torque instead
+    would be one sample late, and a switching controller's torque changes sign every sample:
+    with ismc_bsp that alone costs ~8 N of error. The outputs hold r_k and f_hat_k until the
+    next sample. With period 0 the integral state is continuous and the outputs are live.
 
     plant: the controller's model of the arm (a robot's observer has no other).
     gain: K_O per joint, 1/s (one value for all joints, or n).
@@ -37,7 +40,7 @@ class MomentumObserver(LeafSystem):
     Input  `generalized_force`: tau (n), the joint torque the actuators apply, N m.
     Output `residual`: r (n), N m.
     Output `force_estimate`: f_hat (d), N.
-    State: z (n), N m s (continuous); sampled: [z; r_k; f_hat_k] (discrete).
+    State: z (n), N m s (continuous); sampled: [z; r_k; f_hat_k; t_k] (discrete).
     """
 
     def __init__(self, plant: MultibodyPlant, task: TaskSelection, gain, with_known_torque: bool = False,
@@ -64,7 +67,11 @@ class MomentumObserver(LeafSystem):
         self._known = self.DeclareVectorInputPort("known_torque", n) if with_known_torque else None
         d = task.dim
         if self.period > 0:
-            self._discrete = self.DeclareDiscreteState(2 * n + d)
+            self._discrete = self.DeclareDiscreteState(2 * n + d + 1)  # [z; r; f_hat; t of the last sample]
+            # Offset 0, as the controller's samples: event times computed from another offset
+            # can differ from them by a rounding error, and a torque that changes exactly at
+            # the sample would then be read on the wrong side of the change. The sample at
+            # the start time integrates nothing (no period has ended; see `_sample`).
             self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._sample)
             self.DeclareInitializationDiscreteUpdateEvent(self._start_sampled)
             ticket = {self.discrete_state_ticket(self._discrete)}
@@ -110,15 +117,17 @@ class MomentumObserver(LeafSystem):
         n = self._n
         value = np.zeros(discrete_state.get_vector(0).size())
         value[:n] = self.momentum(self._state.Eval(context))
+        value[-1] = context.get_time()
         discrete_state.set_value(0, value)
 
     def _sample(self, context: Context, discrete_state: DiscreteValues) -> None:
         n = self._n
         qv = self._state.Eval(context)
-        z = context.get_discrete_state(self._discrete).value()[:n]
+        held = context.get_discrete_state(self._discrete).value()
+        t = context.get_time()
+        z = held[:n] + (t - held[-1]) * self.momentum_rate(context, qv, held[n : 2 * n])
         r = self.gain * (self.momentum(qv) - z)
-        z_next = z + self.period * self.momentum_rate(context, qv, r)
-        discrete_state.set_value(0, np.concatenate([z_next, r, self.force_from_residual(qv[:n], r)]))
+        discrete_state.set_value(0, np.concatenate([z, r, self.force_from_residual(qv[:n], r), [t]]))
 
     def _residual(self, context: Context) -> np.ndarray:
         qv = self._state.Eval(context)
