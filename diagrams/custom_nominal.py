@@ -10,7 +10,7 @@ the law, or drop the layer (`layer=None`) to run it bare.
     ftismc run --controller diagrams/custom_nominal.py:factory   # the same run from the CLI
     PYTHONPATH=diagrams ftismc run --controller custom_nominal:factory
 
-Each writes log.npz, summary.json and the run figures to results/ftismc_pdff (or --out), as
+Each writes log.npz, summary.json and the run figures to results/<scenario>/ftismc_pdff (or --out), as
 for any controller; `ftismc plot` redraws them.
 """
 

@@ -8,8 +8,10 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
+from ftismc_drake.arms.plant import JointLimits
 from ftismc_drake.runs.compliance import compliance_scores, force_scores
-from ftismc_drake.runs.metrics import saturated_fraction, tracking_summary
+from ftismc_drake.runs.log import RunLog
+from ftismc_drake.runs.metrics import peak_ratio, saturated_fraction, tracking_summary
 from ftismc_drake.runs.uncertainty import lumped_uncertainty
 from ftismc_drake.station import preflight
 from ftismc_drake.station.diagram import (
@@ -27,11 +29,11 @@ from ftismc_drake.systems.sensing.faults import STATUS_NAMES
 class SimulationResult:
     """Logs and scores of one run.
 
-    logs: arrays keyed t, q, v, vdot, x, x_r, xdot_r, xddot_r, x_d, f_e, u, tau [, sigma, u0]; signals are (dim x samples).
+    logs: the logged signals (`RunLog`).
     summary: the JSON-ready scores (see `summarize`).
     """
 
-    logs: dict[str, np.ndarray]
+    logs: RunLog
     summary: dict
 
 
@@ -40,7 +42,7 @@ def initial_state(scenario: Scenario, n: int) -> np.ndarray:
     return np.concatenate([np.asarray(scenario.arm.q0, dtype=float), v0])
 
 
-def collect_logs(built: BuiltDiagram, context) -> dict[str, np.ndarray]:
+def collect_logs(built: BuiltDiagram, context) -> RunLog:
     """Splits the stacked log into its signals and adds the true task position x computed from the
     simulated arm."""
     d = built.task.dim
@@ -56,7 +58,7 @@ def collect_logs(built: BuiltDiagram, context) -> dict[str, np.ndarray]:
     logs["x_r"], logs["x_d"] = ref[:d], des[:d]
     logs["xdot_r"], logs["xddot_r"] = ref[d : 2 * d], ref[2 * d :]
     logs["x"] = np.column_stack([built.kinematics.position(q) for q in logs["q"].T]) if logs["q"].size else np.zeros((d, 0))
-    return logs
+    return RunLog.from_signals(logs)
 
 
 def simulate(
@@ -90,7 +92,9 @@ def simulate(
     summary = summarize(scenario, built.controller_name, scored, duration)
     summary.update(assumption1(scenario, built, scored))
     summary.update(sensing_summary(scenario, scored))
-    summary.update(torque_saturation(scenario, logs))
+    summary.update(torque_saturation(scenario, logs, built.limits))
+    if built.load_report is not None and built.load_report.notes():
+        summary["model_load"] = built.load_report.as_dict()
     summary.update(
         steps=int(simulator.get_num_steps_taken()),
         derivative_evaluations=int(simulator.get_integrator().get_num_derivative_evaluations()),
@@ -105,19 +109,17 @@ def simulate(
     return SimulationResult(logs, summary)
 
 
-def finite_prefix(logs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+def finite_prefix(logs: RunLog) -> RunLog:
     """The logged samples before the first one in which any signal is NaN or Inf (a failed run
     is scored over these)."""
-    t = logs["t"]
-    good = np.ones(t.size, dtype=bool)
+    good = np.ones(logs.t.size, dtype=bool)
     for key, value in logs.items():
-        if key != "t" and value.ndim == 2 and value.shape[1] == t.size:
-            good &= np.all(np.isfinite(value), axis=0)
-    end = int(np.argmin(good)) if not np.all(good) else t.size
-    return {key: (value[..., :end] if value.shape[-1] == t.size else value) for key, value in logs.items()}
+        if key != "t" and value.shape[-1:] == logs.t.shape:
+            good &= np.all(np.isfinite(value.reshape(-1, logs.t.size)), axis=0)
+    return logs.first(int(np.argmin(good)) if not np.all(good) else logs.t.size)
 
 
-def sensing_summary(scenario: Scenario, logs: dict[str, np.ndarray]) -> dict:
+def sensing_summary(scenario: Scenario, logs: RunLog) -> dict:
     """What the robot knew of the human's force and how well it rendered the admittance
     (runs/compliance.py), and the force signal's faults (docs/sensing.md)."""
     t, truth = logs["t"], logs["f_e"]
@@ -151,17 +153,37 @@ def fault_events(t: np.ndarray, status: np.ndarray, policy: str) -> list[dict]:
     return events
 
 
-def torque_saturation(scenario: Scenario, logs: dict[str, np.ndarray]) -> dict:
-    """Whether and how long each joint's commanded torque exceeded arm.torque_limit."""
-    limit = scenario.arm.torque_limit
-    if not limit:
-        return {"torque_limit": None}
-    fraction = saturated_fraction(logs["tau_cmd"], limit)
-    return {"torque_limit": [float(v) for v in limit], "torque_limit_action": scenario.safety.torque_limit_action,
-            "saturated_fraction": fraction, "torque_saturated": any(f > 0 for f in fraction)}
+def _limit_list(values) -> list[float | None]:
+    return [float(v) if np.isfinite(v) else None for v in values]
 
 
-def assumption1(scenario: Scenario, built: BuiltDiagram, logs: dict[str, np.ndarray]) -> dict:
+def torque_saturation(scenario: Scenario, logs: RunLog, limits: JointLimits | None = None) -> dict:
+    """The run against the joint limits (`limits`, default arm.torque_limit and no velocity
+    limit): per joint, peak_torque_ratio = max |commanded tau_i| / limit_i (the controller's
+    torque, before any clipping), peak_velocity_ratio = max |v_i| / limit_i, and the fraction
+    of the samples each joint's commanded torque was beyond its limit. None where a joint has
+    no limit; "torque_limit": None when no joint has one."""
+    if limits is None:
+        n = logs["tau"].shape[0]
+        limits = JointLimits(tuple(scenario.arm.torque_limit) or (np.inf,) * n, (np.inf,) * n)
+    out = {}
+    if any(np.isfinite(limits.velocity)):
+        ratio = peak_ratio(logs["v"], limits.velocity)
+        out.update(velocity_limit=_limit_list(limits.velocity), peak_velocity_ratio=ratio,
+                   velocity_within_limits=bool(all(r is None or r <= 1.0 for r in ratio)))
+    if not any(np.isfinite(limits.torque)):
+        return {"torque_limit": None, **out}
+    commanded = logs.get("tau_cmd", logs["tau"])
+    fraction = saturated_fraction(commanded, limits.torque)
+    ratio = peak_ratio(commanded, limits.torque)
+    return {"torque_limit": _limit_list(limits.torque), "torque_limit_action": scenario.safety.torque_limit_action,
+            "saturated_fraction": fraction, "torque_saturated": any(f > 0 for f in fraction),
+            "peak_torque_ratio": ratio, "worst_peak_torque_ratio": max((r for r in ratio if r is not None),
+                                                                       default=None),
+            "torque_within_limits": bool(all(r is None or r <= 1.0 for r in ratio)), **out}
+
+
+def assumption1(scenario: Scenario, built: BuiltDiagram, logs: RunLog) -> dict:
     """max_t |Psi_i(t)| along the run against rho (Assumption 1, eq 6)."""
     _, psi = lumped_uncertainty(built, logs)
     peak = [float(v) for v in np.max(np.abs(psi), axis=1)] if psi.size else []
@@ -169,7 +191,7 @@ def assumption1(scenario: Scenario, built: BuiltDiagram, logs: dict[str, np.ndar
     return {"max_abs_psi": peak, "rho": rho, "assumption1_holds": bool(peak and max(peak) <= rho)}
 
 
-def summarize(scenario: Scenario, controller: str, logs: dict[str, np.ndarray], duration: float) -> dict:
+def summarize(scenario: Scenario, controller: str, logs: RunLog, duration: float) -> dict:
     e = logs["x"] - logs["x_r"]
     h = scenario.human
     pushes = any(a != 0.0 for a in h.amplitudes)
