@@ -8,12 +8,12 @@ target 3 cm above a fixed reference (trajectory radius 0), with stiffness K_h an
 B_h = 10 N s/m (the low end: the least help from the human's own damping), while the
 admittance filter reads the momentum observer's estimate (sensing.force observer, K_O = 50 1/s,
 1 kHz). Grid: K_h x admittance (mass k_m, damping k_b; stiffness k_k = 100 N/m as in the
-paper). Each run is classed from the end effector over the last two seconds:
-  settled     the oscillation (standard deviation of x about its mean over the last 0.5 s)
-              is below 1 mm;
-  oscillating above 1 mm but not growing (last 0.5 s no larger than the 0.5 s before:
-              sustained or slowly decaying);
-  unstable    growing, or the run stopped (monitor: singular or non-finite).
+paper). Each run is classed from the end effector's speed (x smoothed over 20 ms, then
+differentiated), RMS over the last second against the second before:
+  unstable    faster in the last second than in the one before (the coupled motion grows),
+              or the run stopped (monitor: singular or non-finite);
+  settled     not growing, and slower than 5 mm/s RMS in the last second;
+  decaying    not growing, still faster than that (lightly damped: the 3.5 s run is short).
 Writes DIR/coupled_stability.csv, DIR/coupled_stability.md and DIR/coupled_stability.png
 (each finished run also to DIR/coupled_stability.partial.jsonl; --from-partial redraws from it).
 A linear prediction for comparison: eq 10 coupled to the arm model with the estimate lagged
@@ -40,7 +40,8 @@ STIFFNESS = [300.0, 1000.0, 3000.0]  # K_h, N/m
 ADMITTANCE = [(20.0, 20.0), (20.0, 80.0), (5.0, 20.0)]  # (k_m kg, k_b N s/m)
 HUMAN_DAMPING = 10.0
 OBSERVER_GAIN = 50.0
-SETTLED = 1e-3  # m
+SETTLED_SPEED = 5e-3  # m/s, RMS over the last second
+GROWTH = 1.0  # the motion grows when its last second is faster than the second before
 
 
 def overrides(k_h: float, mass: float, damping: float, duration: float) -> str:
@@ -66,24 +67,35 @@ def linear_prediction(k_h: float, mass: float, damping: float, stiffness: float 
     return bool(np.all(np.real(p.polyroots(char)) < 0))
 
 
-def classify(t: np.ndarray, x: np.ndarray, status: str, end: float) -> tuple[str, float]:
+def speed_rms(t: np.ndarray, x: np.ndarray, lo: float, hi: float) -> float:
+    """RMS of |xdot| over [lo, hi), xdot from x smoothed over 20 ms (a 1 kHz switching
+    controller's micro-chatter is not motion of the coupled loop)."""
+    h = float(np.median(np.diff(t)))
+    width = max(1, int(round(0.02 / h)))
+    kernel = np.ones(width) / width
+    smooth = np.array([np.convolve(row, kernel, mode="same") for row in x])
+    xdot = np.gradient(smooth, h, axis=1)
+    window = (t >= lo) & (t < hi)
+    return float(np.sqrt(np.mean(np.sum(xdot[:, window] ** 2, axis=0))))
+
+
+def classify(t: np.ndarray, x: np.ndarray, status: str, end: float) -> tuple[str, float, float]:
+    """(verdict, speed RMS over the last second, the same over the second before), m/s."""
     if status != "ok" or t.size == 0 or t[-1] < end - 1e-6:
-        return "unstable", float("nan")
-    last = t >= end - 0.5
-    before = (t >= end - 1.0) & ~last
-    amp = float(np.max(np.std(x[:, last], axis=1)))
-    prev = float(np.max(np.std(x[:, before], axis=1)))
-    if amp < SETTLED:
-        return "settled", amp
-    return ("oscillating" if amp <= prev else "unstable"), amp
+        return "unstable", float("nan"), float("nan")
+    last = speed_rms(t, x, end - 1.0, end - 0.02)
+    before = speed_rms(t, x, end - 2.0, end - 1.0)
+    if last > GROWTH * before:
+        return "unstable", last, before
+    return ("settled" if last < SETTLED_SPEED else "decaying"), last, before
 
 
 def one(scenario_name: str, controller: str, k_h: float, mass: float, damping: float, duration: float) -> dict:
     scenario = apply_overrides(load_scenario(scenario_name), overrides(k_h, mass, damping, duration))
     result = simulate(scenario, controller)
-    verdict, amp = classify(result.logs["t"], result.logs["x"], result.summary["status"], duration)
+    verdict, last, before = classify(result.logs["t"], result.logs["x"], result.summary["status"], duration)
     return {"controller": controller, "k_h": k_h, "mass": mass, "damping": damping, "verdict": verdict,
-            "oscillation_mm": 1e3 * amp, "linear": "stable" if linear_prediction(k_h, mass, damping) else "unstable",
+            "speed_last_mm_s": 1e3 * last, "speed_before_mm_s": 1e3 * before, "linear": "stable" if linear_prediction(k_h, mass, damping) else "unstable",
             "force_estimate_rmse_N": float(np.linalg.norm(result.summary["force_estimate_rmse"] or [np.nan])),
             "status": result.summary["status"], "failure": result.summary.get("failure", "")}
 
@@ -94,7 +106,7 @@ def plot(rows: list[dict], controllers: list[str], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    colours = {"settled": 0, "oscillating": 1, "unstable": 2}
+    colours = {"settled": 0, "decaying": 1, "unstable": 2}
     fig, axes = plt.subplots(1, len(controllers), figsize=(4.2 * len(controllers), 3.6), sharey=True)
     axes = np.atleast_1d(axes)
     for ax, c in zip(axes, controllers):
@@ -112,7 +124,7 @@ def plot(rows: list[dict], controllers: list[str], path: Path) -> None:
         ax.set_yticks(range(len(ADMITTANCE)), [f"m={m:g}, b={b:g}" for m, b in ADMITTANCE])
         ax.set_xlabel("human stiffness K_h (N/m)")
         ax.set_title(c)
-    fig.suptitle("Coupled stability, observer in the loop (green settled, amber oscillating, red unstable; "
+    fig.suptitle("Coupled stability, observer in the loop (green settled, amber decaying, red growing; "
                  "x: linear model unstable)", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -158,10 +170,11 @@ def main(argv: list[str] | None = None) -> int:
 
 def write_outputs(rows: list[dict], controllers: list[str], out: Path) -> None:
     """The table (markdown) and the map (PNG) of finished rows."""
-    lines = ["| controller | K_h (N/m) | k_m (kg) | k_b (N s/m) | verdict | oscillation (mm) | linear model |",
-             "|" + " --- |" * 7]
+    lines = ["| controller | K_h (N/m) | k_m (kg) | k_b (N s/m) | verdict | speed, second before (mm/s) | "
+             "speed, last second (mm/s) | linear model | force RMSE (N) |", "|" + " --- |" * 9]
     lines += [f"| {r['controller']} | {r['k_h']:g} | {r['mass']:g} | {r['damping']:g} | {r['verdict']} | "
-              f"{r['oscillation_mm']:.3g} | {r['linear']} |" for r in rows]
+              f"{r['speed_before_mm_s']:.3g} | {r['speed_last_mm_s']:.3g} | {r['linear']} | "
+              f"{r['force_estimate_rmse_N']:.3g} |" for r in rows]
     (out / "coupled_stability.md").write_text("\n".join(lines) + "\n")
     plot(rows, controllers, out / "coupled_stability.png")
     print("\n".join(lines))

@@ -65,7 +65,8 @@ def estimate_delay(t: np.ndarray, truth: np.ndarray, estimate: np.ndarray, max_l
         if np.ptp(a) == 0.0 or np.ptp(b) == 0.0:
             delays.append(None)
             continue
-        corr = [np.corrcoef(a[: a.size - lag], b[lag:])[0, 1] for lag in lags]
+        with np.errstate(invalid="ignore", divide="ignore"):  # a constant overlap: NaN, skipped
+            corr = [np.corrcoef(a[: a.size - lag], b[lag:])[0, 1] for lag in lags]
         delays.append(round(int(np.nanargmax(corr)) * h, 9))
     return delays
 
