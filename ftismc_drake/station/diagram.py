@@ -19,7 +19,7 @@ from pydrake.multibody.plant import (
     MultibodyPlantConfig,
 )
 from pydrake.multibody.tree import FrameIndex
-from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
+from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort, System
 from pydrake.systems.primitives import (
     LogVectorOutput,
     Multiplexer,
@@ -50,7 +50,7 @@ from ftismc_drake.systems.controllers import (
 from ftismc_drake.systems.controllers.base import Execution
 from ftismc_drake.systems.disturbance import LumpedDisturbance
 from ftismc_drake.systems.human_force import HumanForce
-from ftismc_drake.systems.human_sources import HumanArmModel, LiveForce, RecordedForce, read_force_csv
+from ftismc_drake.systems.human_sources import HumanArmModel, RecordedForce, read_force_csv
 from ftismc_drake.systems.monitor import MonitorLimits, RunMonitor
 from ftismc_drake.systems.sensing.faults import FaultGuard, SensorFault
 from ftismc_drake.systems.sensing.force_sensor import ForceTorqueSensor
@@ -67,6 +67,11 @@ Controller = Union[str, ControllerFactory]
 # Called with (builder, plant, scene_graph) just before Build, to add systems that only watch
 # the loop (a Meshcat visualizer, extra loggers) without changing it.
 BeforeBuild = Callable[[DiagramBuilder, MultibodyPlant, SceneGraph], None]
+
+# Makes the human's force source for the simulated plant and the task, in place of the
+# scenario's: a system with the outputs of `HumanForce` (`task_force`, d, N; `spatial_forces`,
+# for the plant), e.g. `meshcat_live.SliderHumanForce` for `ftismc live`.
+HumanSource = Callable[[MultibodyPlant, TaskSelection], System]
 
 
 @dataclass
@@ -106,18 +111,16 @@ def task_selection(scenario: Scenario, plant: MultibodyPlant) -> TaskSelection:
 
 
 def add_world(builder: DiagramBuilder, scenario: Scenario, plant: MultibodyPlant, task: TaskSelection,
-              meshcat=None) -> dict:
+              human_source: HumanSource | None = None) -> dict:
     """Adds what acts on the simulated arm besides its controller and connects it to `plant`:
-    the human's force (human.source: the eq 36 push, a recording or a human-arm model, as a
-    spatial force at the end effector) and, when enabled, the lumped disturbance (eq 35).
-    Returns {"human": the source[, "disturbance": LumpedDisturbance]}; the source's
-    `task_force` output is left for the caller (the admittance filter, through the sensing).
-    `meshcat`: the Meshcat whose sliders set the force of human.source "sliders"."""
+    the human's force (human.source: the eq 36 push, a recording or a human-arm model; or what
+    `human_source` makes, e.g. the live sliders; as a spatial force at the end effector) and,
+    when enabled, the lumped disturbance (eq 35). Returns {"human": the source[, "disturbance":
+    LumpedDisturbance]}; the source's `task_force` output is left for the caller (the
+    admittance filter, through the sensing)."""
     a, h = scenario.arm, scenario.human
-    if h.source == "sliders":
-        if meshcat is None:
-            raise ConfigError("human.source", "sliders needs a Meshcat to read them from (ftismc live)")
-        source = LiveForce(plant, task, meshcat, h.slider_limit)
+    if human_source is not None:
+        source = human_source(plant, task)
     elif h.source == "recorded":
         times, forces = recorded_force(scenario)
         source = RecordedForce(plant, a.ee_frame, a.ee_point, task.selector(), times, forces, h.recorded.time_offset)
@@ -283,11 +286,12 @@ def build_diagram(
     *,
     builder: DiagramBuilder | None = None,
     before_build: BeforeBuild | None = None,
-    meshcat=None,
+    human_source: HumanSource | None = None,
 ) -> BuiltDiagram:
     """The full closed loop: trajectory -> admittance -> controller -> arm, with the human push,
     the lumped disturbance, the run monitor and one logger for every signal. `controller` is a
-    registered name (see `controllers.CONTROLLER_NAMES`) or a `ControllerFactory`.
+    registered name (see `controllers.CONTROLLER_NAMES`) or a `ControllerFactory`;
+    `human_source`, when given, replaces the scenario's push (see `HumanSource`).
     """
     scenario.validate()
     if isinstance(controller, str):
@@ -333,7 +337,7 @@ def build_diagram(
     builder.AddNamedSystem("controller", ctrl)
 
     traj = builder.AddNamedSystem("desired_trajectory", desired_trajectory(scenario))
-    world = add_world(builder, scenario, plant, task, meshcat)
+    world = add_world(builder, scenario, plant, task, human_source)
     human = world["human"]
     adm = scenario.admittance
     admittance = builder.AddNamedSystem(
