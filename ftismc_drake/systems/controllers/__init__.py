@@ -1,7 +1,9 @@
 """Task-space controllers and their composition by name.
 
 A controller name is either a nominal law (`pid`, `ctc`, `bsp`) or `<layer>_<nominal>`, with
-layer `ismc` (linear surface), `ftismc_singular` (eq 12-17) or `ftismc` (nonsingular, eq 23-28).
+layer `ismc` (linear surface), `ftismc_singular` (eq 12-17) or `ftismc` (nonsingular, eq 23-28),
+or `ftismc_t1`: beyond the paper, the nonsingular layer with its reaching term divided by T1 of
+eq 26 (`IntegralSlidingModeLayer`, compensate_t1), the remedy docs/reproduction.md tests.
 Every controller is built from one `ControllerSpec` (controllers.contract) by a factory:
 `make_controller(name, spec)` for a registered name, or a user's own function that composes
 its nominal law with `build_controller` (docs/architecture.md, "Controller contract").
@@ -31,7 +33,10 @@ from ftismc_drake.systems.controllers.torque import PostureGains, TaskForceToTor
 from ftismc_drake.util.validation import ConfigError
 
 NOMINALS = ("pid", "ctc", "bsp")
-LAYERS = {"ismc": "linear", "ftismc_singular": "fixed_time", "ftismc": "nonsingular"}
+LAYERS = {"ismc": "linear", "ftismc_singular": "fixed_time", "ftismc": "nonsingular",
+          "ftismc_t1": "nonsingular"}
+# Layers beyond the paper, and the option that makes them so.
+T1_COMPENSATED_LAYERS = ("ftismc_t1",)
 CONTROLLER_NAMES = NOMINALS + tuple(f"{layer}_{nom}" for layer in LAYERS for nom in NOMINALS)
 TABLE1_CONTROLLERS = ("pid", "ctc", "ismc_pid", "ismc_ctc", "ismc_bsp", "ftismc_bsp")
 
@@ -63,12 +68,15 @@ def make_nominal(name: str, spec: ControllerSpec) -> NominalController:
 
 
 def make_layer(layer: str, spec: ControllerSpec) -> IntegralSlidingModeLayer:
-    """The ISMC layer `layer` (a key of LAYERS) with its surface and gains from `spec`."""
+    """The ISMC layer `layer` (a key of LAYERS) with its surface and gains from `spec`;
+    spec.capture_s0 says whether it subtracts s(0)."""
     if layer not in LAYERS:
         raise ValueError(f"unknown ISMC layer {layer!r}; valid: {', '.join(LAYERS)}")
     g = spec.gains
     surface = make_surface(LAYERS[layer], g.surface)
-    return IntegralSlidingModeLayer(surface, g.reaching, g.switching, spec.task_dim, spec.num_velocities)
+    return IntegralSlidingModeLayer(surface, g.reaching, g.switching, spec.task_dim, spec.num_velocities,
+                                    capture_s0=spec.capture_s0,
+                                    compensate_t1=layer in T1_COMPENSATED_LAYERS)
 
 
 def build_controller(

@@ -58,6 +58,8 @@ class ControllerSpec:
     execution: continuous, or discrete at a sample period (s).
     q_posture: posture target of the null-space term, rad, one per joint of `model_plant`.
     gains: the shipped laws' gains; a law reads its own block (a user's law may read none).
+    capture_s0: an ISMC layer subtracts s(0), so sigma(0) = 0 (eq 14 / eq 25); False (beyond
+        the paper, scenario control.capture_s0) leaves sigma(0) = s(e(0), edot(0)).
     """
 
     model_plant: MultibodyPlant
@@ -65,6 +67,7 @@ class ControllerSpec:
     execution: Execution = field(default_factory=Execution)
     q_posture: tuple[float, ...] = ()
     gains: Gains = field(default_factory=Gains)
+    capture_s0: bool = True
 
     def __post_init__(self) -> None:
         plant, task = self.model_plant, self.task

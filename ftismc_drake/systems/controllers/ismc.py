@@ -7,7 +7,9 @@ system with a `task_force` output of the right size) can sit under it unchanged.
     sigma_dot = T1 (Xi u_s + Psi)                                                    (eq 16, 27)
     u_s = Xi^-1 (-(rho + eps) sw(sigma) - reach(sigma))                              (eq 17)
 
-s(0) is a discrete state of the context, captured by an initialization event.
+s(0) is a discrete state of the context, captured by an initialization event. With
+`capture_s0=False` (scenario `control.capture_s0: false`, beyond the paper) s(0) stays 0, so
+sigma(0) = s(e(0), edot(0)) and the reaching law of eq 17 has a reaching phase to act on.
 """
 
 
@@ -70,7 +72,15 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
              `integrand` (z_dot).
     State:   z (d) [and w (d) for super-twisting], integrated by the Drake integrator that
              `build_controller` attaches to `integral`/`integrand`; s(0) (d) as a discrete state
-             of this system, set at initialization.
+             of this system, set at initialization (or left at 0 with capture_s0=False).
+    capture_s0: subtract s(0) (eq 14 / eq 25: sigma(0) = 0, no reaching phase); False keeps
+        s(0) = 0, so sigma(0) = s(e(0), edot(0)).
+    compensate_t1: beyond the paper (the `ftismc_t1` layer, docs/reproduction.md): on the
+        nonsingular surface sigma_dot = T1 (Xi u_s + Psi) (eq 27), so eq 17's reaching term
+        acts on sigma scaled by T1, which vanishes near edot = -k6 [e]^n, and the reaching time
+        of eq 28_5 is lost. With this flag the reaching term is divided by max(T1, t1_floor):
+        u_s = Xi^-1 (-(rho + eps) sw(sigma) - reach(sigma) / max(T1, t1_floor)), so that
+        sigma sigma_dot <= -sigma reach(sigma) wherever T1 >= t1_floor and |Psi| <= rho.
     """
 
     def __init__(
@@ -80,8 +90,12 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
         switching: SwitchingConfig,
         task_dim: int,
         num_velocities: int,
+        capture_s0: bool = True,
+        compensate_t1: bool = False,
     ):
         super().__init__(task_dim, num_velocities)
+        self.capture_s0 = bool(capture_s0)
+        self.compensate_t1 = bool(compensate_t1)
         self._surface = surface
         self.reaching, self.switching = reaching, switching
         self._sta = switching.kind == "super_twisting"
@@ -89,7 +103,8 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
         d = task_dim
         self._u0_port = self.DeclareVectorInputPort("nominal_task_force", d)
         self._s0_group = self.DeclareDiscreteState(d)
-        self.DeclareInitializationDiscreteUpdateEvent(self._capture_s0)
+        if self.capture_s0:
+            self.DeclareInitializationDiscreteUpdateEvent(self._capture_s0)
         self._declare_integral(2 * d if self._sta else d)
         deps = (self._input_tickets() | self._integral_tickets()
                 | {self._u0_port.ticket(), self.discrete_state_ticket(self._s0_group)})
@@ -135,7 +150,7 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
         return context.get_discrete_state(self._s0_group).value()
 
     def sigma(self, context: Context) -> np.ndarray:
-        """sigma = s - s(0) - z (eq 14 / eq 25); zero at t = 0 by construction."""
+        """sigma = s - s(0) - z (eq 14 / eq 25); zero at t = 0 when s(0) is captured."""
         return self._eval_terms(context).sigma
 
     def _calc_terms(self, context: Context, value: AbstractValue) -> None:
@@ -146,7 +161,13 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
         s = [surface.value(e, edot) for e, edot in zip(tr.e, tr.edot)]
         sigma = [si - s0i - zi for si, s0i, zi in zip(s, self.s0(context).tolist(), z)]
         # eq 17: u = u0 + Xi^-1 (-(rho + eps) sw(sigma) - reach(sigma)).
-        u = u0 + ts.Xi_inv @ [self._switching_accel(sg, w) for sg, w in zip(sigma, z[d:] or [0.0] * d)]
+        if self.compensate_t1:
+            floor = self.reaching.t1_floor
+            over = [1.0 / max(surface.gain(e, edot), floor) for e, edot in zip(tr.e, tr.edot)]
+        else:
+            over = [1.0] * d
+        u = u0 + ts.Xi_inv @ [self._switching_accel(sg, w, k)
+                              for sg, w, k in zip(sigma, z[d:] or [0.0] * d, over)]
         # e_ddot of the model under u0 alone: Xi u0 + Gamma - xddot_r.
         eddot_nominal = [a + g - r for a, g, r in zip((ts.Xi @ u0).tolist(), tr.Gamma, tr.xddot_r)]
         z_dot = list(map(surface.nominal_rate, tr.e, tr.edot, eddot_nominal))  # eq 14 / eq 25
@@ -155,11 +176,12 @@ class IntegralSlidingModeLayer(TaskSpaceLaw):
             z_dot += [-k2 * sign(si) for si in sigma]
         value.set_value(LayerTerms(np.array(s), np.array(sigma), u, np.array(z_dot)))
 
-    def _switching_accel(self, sigma: float, w: float) -> float:
+    def _switching_accel(self, sigma: float, w: float, reach_scale: float = 1.0) -> float:
         """The task acceleration -(rho+eps) sw(sigma) - reach(sigma) of eq 17 (before Xi^-1),
-        on one axis; w is that axis's super-twisting state (unused otherwise)."""
+        on one axis; w is that axis's super-twisting state (unused otherwise); reach_scale
+        multiplies the reaching term (1 except for the `ftismc_t1` layer)."""
         sw = self.switching
-        reach = self._surface.reach(sigma, self.reaching)
+        reach = self._surface.reach(sigma, self.reaching) * reach_scale
         if self._sta:
             return -sw.st_k1 * sig(sigma, 0.5) + w - reach
         return -self._gain_sw * switch(sigma, sw.kind, sw.phi) - reach
