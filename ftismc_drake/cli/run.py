@@ -52,7 +52,11 @@ def main(args: argparse.Namespace) -> int:
         print(f"ftismc: run failed: {s['failure']} (logs up to t = {s['simulated_s']:.6g} s written to {out})",
               file=sys.stderr)
         return 1
-    print(f"{name}: rmse {vector_text(s['rmse'], '.3e')} m, settling {s['settling_time']} s, wall {s['wall_s']} s -> {out}")
+    compliance = [v for v in s["compliance_rmse"] if v is not None]
+    force = s["force_estimate_rmse"]
+    sensed = f", force estimate rmse {vector_text(force, '.3g')} N" if force and s["sensing"] != "truth" else ""
+    print(f"{name}: rmse {vector_text(s['rmse'], '.3e')} m, compliance rmse {vector_text(compliance, '.3e')} m{sensed}, "
+          f"settling {s['settling_time']} s, wall {s['wall_s']} s -> {out}")
     if s.get("torque_limit") is not None or "peak_velocity_ratio" in s:
         print(limits_line(s))
     return 0
