@@ -49,6 +49,27 @@ DOMAINS = {
     "human.t_on": NONNEGATIVE,
     "human.t_off": ("finite, >= t_on + 2 ramp", [NAN, INF, 11.5]),  # t_on = 10, ramp = 1
     "human.ramp": POSITIVE,
+    "human.source": CHOICE,
+    "human.recorded.time_offset": FINITE,
+    "human.arm_model.stiffness": NONNEGATIVE,
+    "human.arm_model.damping": NONNEGATIVE,
+    "human.arm_model.goal_times": ("finite, increasing, not empty", [[2.0, 1.0, 3.0], [NAN, 1.0, 2.0], []]),
+    "human.arm_model.goal_points": FINITE,
+    "sensing.force": CHOICE,
+    "sensing.sensor.rate_hz": POSITIVE,
+    "sensing.sensor.noise_std": NONNEGATIVE,
+    "sensing.sensor.bias": FINITE,
+    "sensing.sensor.cutoff_hz": ("positive, below Nyquist", [0.0, -1.0, NAN, INF, 500.0]),  # rate 1 kHz
+    "sensing.sensor.seed": ("x >= 0", [-1]),
+    "sensing.observer.gain": POSITIVE,
+    "sensing.observer.rate_hz": NONNEGATIVE,  # 0 = continuous
+    "sensing.fault.kind": CHOICE,
+    "sensing.fault.policy": CHOICE,
+    "sensing.fault.t_start": NONNEGATIVE,
+    "sensing.fault.t_end": ("finite, > t_start", [NAN, INF, 11.0]),  # t_start = 12
+    "sensing.fault.limit": POSITIVE,
+    "sensing.fault.decay_time": POSITIVE,
+    "sensing.fault.rate_hz": POSITIVE,
     "admittance.mass": POSITIVE,
     "admittance.damping": POSITIVE,
     "admittance.stiffness": POSITIVE,
@@ -122,6 +143,8 @@ UNCHECKED = {
     # Booleans: Drake's typed YAML loader refuses anything but true/false.
     "disturbance.enabled": "boolean",
     "control.capture_s0": "boolean",
+    "sensing.observer.subtract_disturbance": "boolean",
+    "human.recorded.file": "a file name or path: checked when the recording is loaded (a missing file is an error then)",
     "safety.preflight": "boolean",
     "safety.monitor": "boolean",
     "simulator.use_error_control": "boolean",

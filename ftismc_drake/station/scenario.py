@@ -158,23 +158,28 @@ class HumanForceConfig:
         require_finite(f"{prefix}.amplitudes", self.amplitudes)
         require_positive(f"{prefix}.ramp", self.ramp)
         require_nonnegative(f"{prefix}.t_on", self.t_on)
+        require_finite(f"{prefix}.t_off", [self.t_off])
         if not self.t_off >= self.t_on + 2 * self.ramp:
             raise ConfigError(f"{prefix}.t_off", f"must be >= t_on + 2 ramp = {self.t_on + 2 * self.ramp}, got {self.t_off}")
         require_finite(f"{prefix}.recorded.time_offset", [self.recorded.time_offset])
-        if self.source != "arm_model":  # the settings of a source not chosen are not checked
-            return
         m = self.arm_model
+        # Ranges always; lengths (one entry per task axis) only for the chosen source, so a
+        # scenario on another arm need not resize the settings of a source it does not use.
+        chosen = self.source == "arm_model"
         for name in ("stiffness", "damping"):
-            require_length(f"{prefix}.arm_model.{name}", getattr(m, name), d)
+            if chosen:
+                require_length(f"{prefix}.arm_model.{name}", getattr(m, name), d)
             require_nonnegative(f"{prefix}.arm_model.{name}", getattr(m, name))
         if not m.goal_times:
             raise ConfigError(f"{prefix}.arm_model.goal_times", "must have at least one time")
+        require_finite(f"{prefix}.arm_model.goal_times", m.goal_times)
         if any(b <= a for a, b in zip(m.goal_times, m.goal_times[1:])):
             raise ConfigError(f"{prefix}.arm_model.goal_times", f"must increase, got {m.goal_times}")
         require_length(f"{prefix}.arm_model.goal_points", m.goal_points, len(m.goal_times))
         for k, point in enumerate(m.goal_points):
-            require_length(f"{prefix}.arm_model.goal_points[{k}]", point, d)
-            require_finite(f"{prefix}.arm_model.goal_points[{k}]", point)
+            if chosen:
+                require_length(f"{prefix}.arm_model.goal_points[{k}]", point, d)
+            require_finite(f"{prefix}.arm_model.goal_points", point)
 
 
 SENSING_MODES = ("truth", "sensor", "observer")
@@ -251,9 +256,9 @@ class SensingConfig:
     fault: SensorFaultConfig = field(default_factory=SensorFaultConfig)
 
     def validate(self, prefix: str, d: int) -> None:
+        # Ranges always; lengths (one entry per task axis) only where the setting is used.
         require_choice(f"{prefix}.force", self.force, SENSING_MODES)
-        if self.force == "sensor":  # the settings of a mode not chosen are not checked
-            self._validate_sensor(prefix, d)
+        self._validate_sensor(prefix, d if self.force == "sensor" else None)
         require_positive(f"{prefix}.observer.gain", self.observer.gain)
         require_nonnegative(f"{prefix}.observer.rate_hz", self.observer.rate_hz)
         if self.observer.rate_hz > 0 and max(self.observer.gain) >= 2.0 * self.observer.rate_hz:
@@ -261,22 +266,23 @@ class SensingConfig:
         f = self.fault
         require_choice(f"{prefix}.fault.kind", f.kind, FAULT_KINDS)
         require_choice(f"{prefix}.fault.policy", f.policy, FAULT_POLICIES)
-        if f.kind == "none":
-            return
         require_nonnegative(f"{prefix}.fault.t_start", f.t_start)
+        require_finite(f"{prefix}.fault.t_end", [f.t_end])
         if not f.t_end > f.t_start:
             raise ConfigError(f"{prefix}.fault.t_end", f"must be > t_start = {f.t_start}, got {f.t_end}")
-        require_length(f"{prefix}.fault.limit", f.limit, d)
+        if f.kind != "none":
+            require_length(f"{prefix}.fault.limit", f.limit, d)
         require_positive(f"{prefix}.fault.limit", f.limit)
         require_positive(f"{prefix}.fault.decay_time", f.decay_time)
         require_positive(f"{prefix}.fault.rate_hz", f.rate_hz)
 
-    def _validate_sensor(self, prefix: str, d: int) -> None:
+    def _validate_sensor(self, prefix: str, d: int | None) -> None:
         s = self.sensor
         require_positive(f"{prefix}.sensor.rate_hz", s.rate_hz)
-        require_length(f"{prefix}.sensor.noise_std", s.noise_std, d)
+        if d is not None:
+            require_length(f"{prefix}.sensor.noise_std", s.noise_std, d)
+            require_length(f"{prefix}.sensor.bias", s.bias, d)
         require_nonnegative(f"{prefix}.sensor.noise_std", s.noise_std)
-        require_length(f"{prefix}.sensor.bias", s.bias, d)
         require_finite(f"{prefix}.sensor.bias", s.bias)
         require_positive(f"{prefix}.sensor.cutoff_hz", s.cutoff_hz)
         if not s.cutoff_hz < s.rate_hz / 2:
@@ -508,8 +514,7 @@ class Scenario:
         require_finite("disturbance.scale", self.disturbance.scale)
         for name, value in (("arm.ee_point", a.ee_point), ("arm.task_origin", a.task_origin),
                             ("mismatch.payload_point", m.payload_point), ("trajectory.center", t.center),
-                            ("trajectory.phase", t.phase), ("trajectory.e1", t.e1), ("trajectory.e2", t.e2),
-                            ("human.t_off", h.t_off)):
+                            ("trajectory.phase", t.phase), ("trajectory.e1", t.e1), ("trajectory.e2", t.e2)):
             require_finite(name, value)
         joints = self.disturbance.joints
         require_nonnegative("disturbance.joints", joints)
