@@ -9,6 +9,7 @@ import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from ftismc_drake.arms.plant import JointLimits
+from ftismc_drake.runs.compliance import compliance_scores, force_scores
 from ftismc_drake.runs.log import RunLog
 from ftismc_drake.runs.metrics import peak_ratio, saturated_fraction, tracking_summary
 from ftismc_drake.runs.uncertainty import uncertainty_and_residual
@@ -21,6 +22,7 @@ from ftismc_drake.station.diagram import (
 )
 from ftismc_drake.station.scenario import Scenario
 from ftismc_drake.systems.monitor import RUN_FAILURES, describe
+from ftismc_drake.systems.sensing.faults import STATUS_NAMES
 
 
 @dataclass
@@ -72,6 +74,7 @@ def simulate(
     simulator = Simulator(built.diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
     context = simulator.get_mutable_context()
+    built.seed(context)
     plant_context = built.plant.GetMyMutableContextFromRoot(context)
     built.plant.SetPositionsAndVelocities(plant_context, initial_state(scenario, built.plant.num_velocities()))
     safety = scenario.safety
@@ -88,6 +91,7 @@ def simulate(
     scored = finite_prefix(logs) if failure else logs
     summary = summarize(scenario, built.controller_name, scored, duration)
     summary.update(assumption1(scenario, built, scored))
+    summary.update(sensing_summary(scenario, scored))
     summary.update(torque_saturation(scenario, logs, built.limits))
     if built.load_report is not None and built.load_report.notes():
         summary["model_load"] = built.load_report.as_dict()
@@ -113,6 +117,40 @@ def finite_prefix(logs: RunLog) -> RunLog:
         if key != "t" and value.shape[-1:] == logs.t.shape:
             good &= np.all(np.isfinite(value.reshape(-1, logs.t.size)), axis=0)
     return logs.first(int(np.argmin(good)) if not np.all(good) else logs.t.size)
+
+
+def sensing_summary(scenario: Scenario, logs: RunLog) -> dict:
+    """What the robot knew of the human's force and how well it rendered the admittance
+    (runs/compliance.py), and the force signal's faults (docs/sensing.md)."""
+    t, truth = logs["t"], logs["f_e"]
+    read = logs.get("f_sensed", truth)
+    adm = scenario.admittance
+    out = {"human_source": scenario.human.source, "sensing": scenario.sensing.force}
+    out.update(force_scores(t, truth, read))
+    out.update(compliance_scores(t, logs["x"], logs["x_r"], logs["x_d"], truth, adm.mass, adm.damping,
+                                 adm.stiffness, scenario.metrics.rmse_after))
+    if "sensor_status" in logs:
+        out["sensor_faults"] = fault_events(t, logs["sensor_status"][0], scenario.sensing.fault.policy)
+    return out
+
+
+def fault_events(t: np.ndarray, status: np.ndarray, policy: str) -> list[dict]:
+    """The intervals in which the fault guard flagged the force signal: kind, start, end (s)
+    and the policy applied."""
+    events = []
+    k = 0
+    while k < status.size:
+        code = int(status[k])
+        if code == 0:
+            k += 1
+            continue
+        end = k
+        while end + 1 < status.size and int(status[end + 1]) == code:
+            end += 1
+        events.append({"kind": STATUS_NAMES[code], "start_s": float(t[k]), "end_s": float(t[end]),
+                       "policy": policy})
+        k = end + 1
+    return events
 
 
 def _limit_list(values) -> list[float | None]:
