@@ -40,7 +40,7 @@ def observed_swing(force, gain, period, drop_coriolis=False, duration=1.0, chatt
     builder.Connect(spatial.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
     # A joint PD around q0 plus a sine keeps the arm moving (up to ~3 rad/s) away from its
     # singular configurations, where pinv(J^T) would amplify any residual error.
-    shake = builder.AddSystem(Sine([6.0, 3.0], [7.0, 11.0], [0.0, 1.0], 2))
+    shake = builder.AddSystem(Sine(np.array([6.0, 3.0]), np.array([7.0, 11.0]), np.array([0.0, 1.0])))
     pd = builder.AddSystem(PidController([60.0, 30.0], [0.0, 0.0], [2.0, 1.0]))
     goal = builder.AddSystem(ConstantVectorSource([0.5236, 2.0944, 0.0, 0.0]))
     torque = builder.AddSystem(Adder(3, 2))
@@ -140,7 +140,7 @@ def test_force_sensor_bias_noise_and_seed():
 
 def guarded(kind, policy, force=(2.0, -1.0), limit=(6.0, 6.0)):
     builder = DiagramBuilder()
-    src = builder.AddSystem(Sine([3.0, 3.0], [2.0, 2.0], [0.0, 0.5], 2))
+    src = builder.AddSystem(Sine(np.array([3.0, 3.0]), np.array([2.0, 2.0]), np.array([0.0, 0.5])))
     bias = builder.AddSystem(ConstantVectorSource(np.asarray(force, dtype=float)))
     add = builder.AddSystem(Adder(2, 2))
     builder.Connect(src.get_output_port(0), add.get_input_port(0))

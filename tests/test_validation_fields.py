@@ -12,6 +12,7 @@ import math
 import typing
 
 import pytest
+from pydrake.systems.analysis import SimulatorConfig
 
 from ftismc_drake.station.scenario import PulseConfig, Scenario, load_scenario
 from ftismc_drake.util.validation import ConfigError, _schema_fields
@@ -148,8 +149,10 @@ UNCHECKED = {
     "safety.preflight": "boolean",
     "safety.monitor": "boolean",
     "simulator.use_error_control": "boolean",
-    "simulator.publish_every_time_step": "boolean",
 }
+# Drake 1.58 dropped SimulatorConfig.publish_every_time_step; 1.51 still has it.
+if hasattr(SimulatorConfig(), "publish_every_time_step"):
+    UNCHECKED["simulator.publish_every_time_step"] = "boolean"
 
 # Entries an empty list field gets before one of them is made invalid (one per task axis or joint
 # of the paper's two-link arm).
