@@ -44,13 +44,18 @@ SETTLED_SPEED = 5e-3  # m/s, RMS over the last second
 GROWTH = 1.0  # the motion grows when its last second is faster than the second before
 
 
-def overrides(k_h: float, mass: float, damping: float, duration: float) -> str:
+def overrides(k_h: float, mass: float, damping: float, duration: float, d: int = 2) -> str:
+    """The study's changes to a scenario with d task axes: the target 3 cm along the last axis."""
+    def axes(v: float) -> list[float]:
+        return [v] * d
+
+    goal = [0.0] * (d - 1) + [0.03]
     return (
         "{duration: %g, trajectory: {radius: 0.0}, sensing: {force: observer}, "
-        "admittance: {mass: [%g, %g], damping: [%g, %g]}, "
+        "admittance: {mass: %s, damping: %s}, "
         "human: {source: arm_model, t_on: 0.5, t_off: %g, ramp: 0.3, "
-        "arm_model: {stiffness: [%g, %g], damping: [%g, %g], goal_times: [0.5], goal_points: [[0.0, 0.03]]}}}"
-        % (duration, mass, mass, damping, damping, duration + 1.0, k_h, k_h, HUMAN_DAMPING, HUMAN_DAMPING)
+        "arm_model: {stiffness: %s, damping: %s, goal_times: [0.5], goal_points: [%s]}}}"
+        % (duration, axes(mass), axes(damping), duration + 1.0, axes(k_h), axes(HUMAN_DAMPING), goal)
     )
 
 
@@ -91,7 +96,8 @@ def classify(t: np.ndarray, x: np.ndarray, status: str, end: float) -> tuple[str
 
 
 def one(scenario_name: str, controller: str, k_h: float, mass: float, damping: float, duration: float) -> dict:
-    scenario = apply_overrides(load_scenario(scenario_name), overrides(k_h, mass, damping, duration))
+    base = load_scenario(scenario_name)
+    scenario = apply_overrides(base, overrides(k_h, mass, damping, duration, len(base.arm.task_axes)))
     result = simulate(scenario, controller)
     verdict, last, before = classify(result.logs["t"], result.logs["x"], result.summary["status"], duration)
     return {"controller": controller, "k_h": k_h, "mass": mass, "damping": damping, "verdict": verdict,
