@@ -123,6 +123,8 @@ def test_ctrl_c_stops_an_endless_run_at_once():
     scenario = load_scenario()
     session = LiveSession(scenario, "ctc", meshcat=_meshcat(), realtime=False, config=LiveConfig(force_limit=20.0))
     session.set_force([20.0, 20.0])
+    # The handler the run must put back (SIG_IGN when the suite runs in the background).
+    before = signal.getsignal(signal.SIGINT)
     threading.Timer(3.0, os.kill, (os.getpid(), signal.SIGINT)).start()
     start = time.monotonic()
     assert session.run(None) is None
@@ -130,5 +132,5 @@ def test_ctrl_c_stops_an_endless_run_at_once():
     # It stopped where the stretched arm holds the integrator (t = 0.77 s; 0.8 s of this run
     # otherwise takes under 1000 steps), not at the end of a chunk.
     assert session.context.get_time() < 1.0 and session.simulator.get_num_steps_taken() > 5000
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is before
     session.close()
