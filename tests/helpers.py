@@ -5,6 +5,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from ftismc_drake.station.diagram import build_diagram
 from ftismc_drake.runs.simulate import collect_logs, initial_state
+from ftismc_drake.systems.disturbance import eq35
 
 
 def run_built(scenario, controller, duration):
@@ -27,3 +28,17 @@ def task_errors(built, logs):
     kin = built.kinematics
     xdot = np.column_stack([kin.evaluate(np.concatenate([q, v])).xdot for q, v in zip(logs["q"].T, logs["v"].T)])
     return logs["x"] - logs["x_r"], xdot - logs["xdot_r"]
+
+
+def psi_from_truth(built, logs):
+    """Psi = J M^-1 (J^T f_e - F(q)) from the true disturbance (eq 35) and the logged push."""
+    plant, kin = built.plant, built.kinematics
+    ctx = plant.CreateDefaultContext()
+    out = np.zeros_like(logs["f_e"])
+    for k in range(logs["t"].size):
+        q = logs["q"][:, k]
+        plant.SetPositions(ctx, q)
+        J = kin.jacobian(q)
+        M = plant.CalcMassMatrix(ctx)
+        out[:, k] = J @ np.linalg.solve(M, J.T @ logs["f_e"][:, k] - eq35(q[0], q[1]))
+    return out

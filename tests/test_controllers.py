@@ -19,12 +19,11 @@ from ftismc_drake.systems.controllers import (
     build_controller,
     make_layer,
 )
-from ftismc_drake.systems.disturbance import eq35
 from ftismc_drake.systems.controllers.bsp import stabilizing_function
 from ftismc_drake.systems.switching import sig, sig_derivative
 from ftismc_drake.util.validation import ConfigError
 
-from helpers import run_built, task_errors
+from helpers import psi_from_truth, run_built, task_errors
 
 
 def continuous(scenario, kind="saturation"):
@@ -52,20 +51,6 @@ def test_sigma_starts_at_zero_and_s0_lives_in_the_context(paper, name):
     np.testing.assert_allclose(logs2["sigma"][:, 0], 0.0, atol=1e-12)
     fresh = built.diagram.CreateDefaultContext()
     assert np.all(layer.s0(layer.GetMyContextFromRoot(fresh)) == 0.0)
-
-
-def psi_from_truth(built, logs):
-    """Psi = J M^-1 (J^T f_e - F(q)) from the true disturbance (eq 35) and the logged push."""
-    plant, kin = built.plant, built.kinematics
-    ctx = plant.CreateDefaultContext()
-    out = np.zeros_like(logs["f_e"])
-    for k in range(logs["t"].size):
-        q = logs["q"][:, k]
-        plant.SetPositions(ctx, q)
-        J = kin.jacobian(q)
-        M = plant.CalcMassMatrix(ctx)
-        out[:, k] = J @ np.linalg.solve(M, J.T @ logs["f_e"][:, k] - eq35(q[0], q[1]))
-    return out
 
 
 @pytest.mark.parametrize("name", ["ismc_ctc", "ftismc_bsp"])

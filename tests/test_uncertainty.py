@@ -5,22 +5,8 @@ import pytest
 
 from ftismc_drake.runs.uncertainty import held_force_residual, lumped_uncertainty, uncertainty_and_residual
 from ftismc_drake.station.scenario import apply_overrides
-from ftismc_drake.systems.disturbance import eq35
 
-from helpers import run_built
-
-
-def psi_eq6(built, logs):
-    """J M^-1 (J^T f_e - F(q)) of the true arm at every logged sample."""
-    plant, kin = built.plant, built.kinematics
-    ctx = plant.CreateDefaultContext()
-    out = np.zeros_like(logs["f_e"])
-    for k in range(logs["t"].size):
-        q = logs["q"][:, k]
-        plant.SetPositions(ctx, q)
-        J = kin.jacobian(q)
-        out[:, k] = J @ np.linalg.solve(plant.CalcMassMatrix(ctx), J.T @ logs["f_e"][:, k] - eq35(q[0], q[1]))
-    return out
+from helpers import psi_from_truth, run_built
 
 
 @pytest.mark.parametrize("mode", ["discrete", "continuous"])
@@ -29,7 +15,7 @@ def test_psi_is_eq6_in_both_modes(paper, mode):
     s = apply_overrides(paper, f"{{control: {{mode: {mode}}}, human: {{t_on: 0.05, t_off: 0.3, ramp: 0.1}}}}")
     built, _, logs = run_built(s, "ftismc_bsp", 0.3)
     _, psi = lumped_uncertainty(built, logs)
-    truth = psi_eq6(built, logs)
+    truth = psi_from_truth(built, logs)
     assert np.ptp(logs["f_e"]) > 5.0
     scale = np.max(np.abs(truth))
     np.testing.assert_allclose(psi, truth, rtol=0, atol=1e-9 * scale)
@@ -47,6 +33,6 @@ def test_clipped_torque_stays_in_psi(paper):
     built, _, logs = run_built(s, "ftismc_bsp", 0.1)
     assert np.any(np.abs(logs["tau_cmd"]) > 60.0)
     _, psi, _ = uncertainty_and_residual(built, logs)
-    truth = psi_eq6(built, logs)
+    truth = psi_from_truth(built, logs)
     # What the actuators withheld, J M^-1 (tau - tau_cmd), is part of the measured Psi.
     assert np.max(np.abs(psi - truth)) > 10.0
