@@ -36,7 +36,7 @@ from ftismc_drake.runs.io import atomic_write_text, write_json, write_summary
 from ftismc_drake.runs.parallel import run_jobs
 from ftismc_drake.runs.provenance import run_digest as scenario_digest
 from ftismc_drake.station.scenario import Scenario, dump_scenario
-from ftismc_drake.studies.reproduce import RANKING_CLAIMS, RANKING_METRICS, table_rows
+from ftismc_drake.studies.reproduce import RANKING_METRICS, ranking_pairs, table_rows
 from ftismc_drake.systems.controllers import TABLE1_CONTROLLERS
 from ftismc_drake.util.formatting import csv_text
 
@@ -134,29 +134,24 @@ def ensemble_ranking(members: dict[str, list[dict]], metrics: Sequence[str] = RA
     if not members:
         return []
     rng = np.random.default_rng(seed)
-    axes = range(len(next(iter(members.values()))[0][metrics[0]]))
+    n_axes = len(next(iter(members.values()))[0][metrics[0]])
     rows = []
-    for claim, pairs in RANKING_CLAIMS:
-        for metric in metrics:
-            for axis in axes:
-                for better, worse in pairs:
-                    if better not in members or worse not in members:
-                        continue
-                    b = np.array([s[metric][axis] for s in members[better]], dtype=float)
-                    w = np.array([s[metric][axis] for s in members[worse]], dtype=float)
-                    b, w = b[np.isfinite(b)], w[np.isfinite(w)]
-                    if not (b.size and w.size):
-                        continue
-                    p_less = float(mannwhitneyu(b, w, alternative="less").pvalue)
-                    p_greater = float(mannwhitneyu(b, w, alternative="greater").pvalue)
-                    lo, hi = bootstrap_ratio_of_medians(b, w, rng)
-                    rows.append({"claim": claim, "metric": metric, "axis": axis + 1,
-                                 "better": better, "worse": worse, "n_better": int(b.size),
-                                 "n_worse": int(w.size), "better_median": float(np.median(b)),
-                                 "worse_median": float(np.median(w)),
-                                 "ratio_of_medians": float(np.median(b) / np.median(w)),
-                                 "ratio_ci_low": lo, "ratio_ci_high": hi,
-                                 "p_better_less": p_less, "p_better_greater": p_greater})
+    for claim, metric, axis, better, worse in ranking_pairs(members, metrics, n_axes):
+        b = np.array([s[metric][axis] for s in members[better]], dtype=float)
+        w = np.array([s[metric][axis] for s in members[worse]], dtype=float)
+        b, w = b[np.isfinite(b)], w[np.isfinite(w)]
+        if not (b.size and w.size):
+            continue
+        p_less = float(mannwhitneyu(b, w, alternative="less").pvalue)
+        p_greater = float(mannwhitneyu(b, w, alternative="greater").pvalue)
+        lo, hi = bootstrap_ratio_of_medians(b, w, rng)
+        rows.append({"claim": claim, "metric": metric, "axis": axis + 1,
+                     "better": better, "worse": worse, "n_better": int(b.size),
+                     "n_worse": int(w.size), "better_median": float(np.median(b)),
+                     "worse_median": float(np.median(w)),
+                     "ratio_of_medians": float(np.median(b) / np.median(w)),
+                     "ratio_ci_low": lo, "ratio_ci_high": hi,
+                     "p_better_less": p_less, "p_better_greater": p_greater})
     threshold = alpha / max(len(rows), 1)
     for r in rows:
         if r["p_better_less"] < threshold and r["ratio_ci_high"] < 1.0:

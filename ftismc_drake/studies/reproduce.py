@@ -106,26 +106,32 @@ def ranking(summaries: dict[str, dict], metrics: Sequence[str] = RANKING_METRICS
     rows = []
     if not summaries:
         return rows
-    axes = range(len(next(iter(summaries.values()))[metrics[0]]))
+    n_axes = len(next(iter(summaries.values()))[metrics[0]])
+    for claim, metric, axis, better, worse in ranking_pairs(summaries, metrics, n_axes):
+        b, w = summaries[better][metric][axis], summaries[worse][metric][axis]
+        if b is None or w is None or not np.isfinite([b, w]).all():
+            continue  # an empty window or a failed run decides nothing
+        paper = None
+        if metric == "rmse":
+            paper = PAPER_TABLE1[better][axis] < PAPER_TABLE1[worse][axis]
+        rows.append({
+            "claim": claim, "metric": metric, "axis": axis + 1,
+            "better": better, "worse": worse,
+            "better_value": float(b), "worse_value": float(w),
+            "holds": bool(b < w), "paper_holds": paper,
+        })
+    return rows
+
+
+def ranking_pairs(ran, metrics: Sequence[str], n_axes: int):
+    """(claim, metric, axis (0-based), better, worse) for every pair of every ranking claim,
+    per metric and task axis, whose two controllers are both in `ran`."""
     for claim, pairs in RANKING_CLAIMS:
         for metric in metrics:
-            for axis in axes:
+            for axis in range(n_axes):
                 for better, worse in pairs:
-                    if better not in summaries or worse not in summaries:
-                        continue
-                    b, w = summaries[better][metric][axis], summaries[worse][metric][axis]
-                    if b is None or w is None or not np.isfinite([b, w]).all():
-                        continue  # an empty window or a failed run decides nothing
-                    paper = None
-                    if metric == "rmse":
-                        paper = PAPER_TABLE1[better][axis] < PAPER_TABLE1[worse][axis]
-                    rows.append({
-                        "claim": claim, "metric": metric, "axis": axis + 1,
-                        "better": better, "worse": worse,
-                        "better_value": float(b), "worse_value": float(w),
-                        "holds": bool(b < w), "paper_holds": paper,
-                    })
-    return rows
+                    if better in ran and worse in ran:
+                        yield claim, metric, axis, better, worse
 
 
 def claim_verdicts(pairs: Sequence[dict]) -> list[dict]:
