@@ -125,12 +125,23 @@ def test_ctrl_c_stops_an_endless_run_at_once():
     session.set_force([20.0, 20.0])
     # The handler the run must put back (SIG_IGN when the suite runs in the background).
     before = signal.getsignal(signal.SIGINT)
-    threading.Timer(3.0, os.kill, (os.getpid(), signal.SIGINT)).start()
-    start = time.monotonic()
+    sent = []
+
+    def interrupt_in_the_stiff_region():
+        # Ctrl-C once the run is where the stretched arm holds the integrator (t = 0.77 s; 0.8 s
+        # of this run otherwise takes under 1000 steps), however slowly the machine gets there
+        # (a fixed delay is too short on a loaded machine).
+        deadline = time.monotonic() + 240.0
+        while session.simulator.get_num_steps_taken() <= 5000 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        sent.append(time.monotonic())
+        os.kill(os.getpid(), signal.SIGINT)
+
+    threading.Thread(target=interrupt_in_the_stiff_region, daemon=True).start()
     assert session.run(None) is None
-    assert time.monotonic() - start < 30.0
-    # It stopped where the stretched arm holds the integrator (t = 0.77 s; 0.8 s of this run
-    # otherwise takes under 1000 steps), not at the end of a chunk.
+    stopped = time.monotonic()
+    # It stopped within the current step, not at the end of a chunk.
+    assert sent and stopped - sent[0] < 10.0
     assert session.context.get_time() < 1.0 and session.simulator.get_num_steps_taken() > 5000
     assert signal.getsignal(signal.SIGINT) is before
     session.close()
