@@ -181,7 +181,7 @@ class Server:
         self.n = len(scenario.arm.q0)
         builder = DiagramBuilder()
         hw = builder.AddNamedSystem("hardware_station", make_hardware_station(self.n, arm))
-        side = add_controller_side(builder, scenario, controller, ExportedPorts(hw, arm))
+        side = add_controller_side(builder, scenario, controller, ExportedPorts(hw, arm), sampled=True)
         builder.ExportInput(hw.GetInputPort(f"{arm}.{STATUS_MESSAGE}"), STATUS_MESSAGE)
         builder.ExportOutput(hw.GetOutputPort(f"{arm}.{COMMAND_MESSAGE}"), COMMAND_MESSAGE)
         builder.ExportOutput(side.admittance.GetOutputPort("reference"), "reference")
@@ -201,6 +201,8 @@ class Server:
         self._status_serializer = _Serializer_[lcmt_panda_status]()
         self._command_serializer = _Serializer_[lcmt_panda_command]()
         self._status_value = self._status_serializer.CreateDefaultValue()
+        self._reference, self._desired = self.diagram.GetOutputPort("reference"), self.diagram.GetOutputPort("desired")
+        self._signals = (np.zeros(self.d), np.zeros(self.d))
         self._t0: int | None = None
         self._t = -math.inf
 
@@ -214,9 +216,13 @@ class Server:
                 raise BadMessage(f"the robot starts {off.max():.3g} rad from arm.q0 at joint {int(off.argmax()) + 1} "
                                  f"(tolerance {self.start_tolerance:g} rad): move it to arm.q0 first")
             self._t0 = msg.robot_utime
-        t = (msg.robot_utime - self._t0) * 1e-6
+        # The controller's sample k nearest the robot's clock, at exactly the time k h at which
+        # Drake schedules its periodic updates: (robot_utime - t0) 1e-6 is one ulp off k h for
+        # some k, and an update scheduled an ulp before its status would read the previous one.
+        elapsed = (msg.robot_utime - self._t0) * 1e-6
+        t = round(elapsed / self.period) * self.period
         if t < self._t:
-            raise BadMessage(f"lcmt_panda_status robot_utime went back by {self._t - t:.6g} s")
+            raise BadMessage(f"lcmt_panda_status robot_utime went back by {self._t - elapsed:.6g} s")
         self._status_serializer.Deserialize(data, self._status_value)
         if t > self._t:
             if self._t == -math.inf:  # the first status: the run starts from it
@@ -224,10 +230,14 @@ class Server:
                 self.context.SetTime(t)
                 self.simulator.Initialize()
             else:
-                # The interval ended is integrated with the status it began with (held, as a
+                # The interval ended is advanced with the status it began with (held, as a
                 # sampled controller holds its inputs); the updates at t then read this one.
                 self.simulator.AdvanceTo(t)
                 self._status_in.FixValue(self.context, self._status_value)
+            # What the controller samples at t (before the updates at t move the admittance's
+            # state on to the next sample); cached, so the updates reuse it.
+            d = self.d
+            self._signals = (self._reference.Eval(self.context)[:d], self._desired.Eval(self.context)[:d])
             self.simulator.AdvancePendingEvents()
             self._t = t
         command = lcmt_panda_command.decode(self._command_serializer.Serialize(self._command_out.EvalAbstract(self.context)))
@@ -235,10 +245,8 @@ class Server:
         return msg, t, command.encode()
 
     def signals(self) -> tuple[np.ndarray, np.ndarray]:
-        """(x_r, x_d) now."""
-        d = self.d
-        return (self.diagram.GetOutputPort("reference").Eval(self.context)[:d].copy(),
-                self.diagram.GetOutputPort("desired").Eval(self.context)[:d].copy())
+        """(x_r, x_d) that the last command was computed from."""
+        return self._signals
 
 
 def serve(scenario: Scenario, controller: Controller, link: LinkConfig | None = None,

@@ -213,15 +213,25 @@ def add_sensing(builder: DiagramBuilder, scenario: Scenario, station: StationPor
     return port, systems
 
 
-def admittance_filter(scenario: Scenario) -> System:
+def reads_sampled_status(scenario: Scenario) -> bool:
+    """Whether the controller side reads the robot's sampled status (sensing.force
+    robot_estimate with a discrete controller): a robot's controller sees q and tau_ext only as
+    sampled at each status and held, so the in-process loop reads them so too, and is the same
+    sampled system as `ftismc serve` against `ftismc sim-robot` (docs/robot.md)."""
+    return scenario.sensing.force == "robot_estimate" and scenario.control.mode == "discrete"
+
+
+def admittance_filter(scenario: Scenario, sampled: bool = False) -> System:
     """Eq 10 as the paper has it (`AdmittanceFilter`), or, with admittance.stabilizer
-    "adaptive" or "energy_tank", eq 10 with adapted damping and mass (`VariableAdmittance`)."""
+    "adaptive" or "energy_tank", eq 10 with adapted damping and mass (`VariableAdmittance`).
+    `sampled`: the force it reads is sampled at the controller's rate and held (a status), so
+    eq 10 is discretized exactly under that hold (`AdmittanceFilter`'s period)."""
     adm = scenario.admittance
+    period = 1.0 / scenario.control.rate_hz
     if adm.stabilizer in ("adaptive", "energy_tank"):
         tank = adm.tank if adm.stabilizer == "energy_tank" else None
-        return VariableAdmittance(adm.mass, adm.damping, adm.stiffness, 1.0 / scenario.control.rate_hz,
-                                  adm.adaptive, tank)
-    return AdmittanceFilter(adm.mass, adm.damping, adm.stiffness)
+        return VariableAdmittance(adm.mass, adm.damping, adm.stiffness, period, adm.adaptive, tank)
+    return AdmittanceFilter(adm.mass, adm.damping, adm.stiffness, period if sampled else 0.0)
 
 
 def add_stabilizer(builder: DiagramBuilder, scenario: Scenario, force_port: OutputPort, admittance: System,
@@ -258,10 +268,11 @@ def stabilizer_signals(stabilizer: dict, admittance: System) -> dict:
     return {}
 
 
-def make_controller_side(scenario: Scenario, controller: Controller) -> ControllerSide:
+def make_controller_side(scenario: Scenario, controller: Controller, sampled: bool | None = None) -> ControllerSide:
     """The robot computer's systems, not yet in a builder: the controller (from its own model
     plant, with the scenario's mass and length errors), the desired path x_d and the
-    admittance filter (eq 10)."""
+    admittance filter (eq 10). `sampled`: the station's outputs are samples held over each
+    period (a hardware station; default `reads_sampled_status(scenario)`)."""
     a, mm = scenario.arm, scenario.mismatch
     model_plant = make_model_plant(
         a.model,
@@ -271,7 +282,8 @@ def make_controller_side(scenario: Scenario, controller: Controller) -> Controll
     spec = controller_spec(scenario, model_plant)
     ctrl = make_scenario_controller(controller, spec)
     return ControllerSide(ctrl, ctrl.get_name(), model_plant, spec, desired_trajectory(scenario),
-                          admittance_filter(scenario), None, {})
+                          admittance_filter(scenario, reads_sampled_status(scenario) if sampled is None else sampled),
+                          None, {})
 
 
 def add_controller_systems(builder: DiagramBuilder, side: ControllerSide, *, admittance: bool = True) -> None:
@@ -301,10 +313,11 @@ def wire_controller_side(builder: DiagramBuilder, scenario: Scenario, side: Cont
 
 
 def add_controller_side(builder: DiagramBuilder, scenario: Scenario, controller: Controller,
-                        station: StationPorts) -> ControllerSide:
+                        station: StationPorts, sampled: bool | None = None) -> ControllerSide:
     """Adds the robot computer's side to `builder` and wires it to `station`: the controller,
-    the desired path x_d, the admittance filter (eq 10) and the force it reads."""
-    side = make_controller_side(scenario, controller)
+    the desired path x_d, the admittance filter (eq 10) and the force it reads. `sampled`: as
+    `make_controller_side`'s (True for a hardware station, whose outputs hold each status)."""
+    side = make_controller_side(scenario, controller, sampled)
     add_controller_systems(builder, side)
     return wire_controller_side(builder, scenario, side, station)
 

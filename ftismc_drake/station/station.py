@@ -250,13 +250,15 @@ def robot_observer(scenario: Scenario, task: TaskSelection) -> MomentumObserver:
     """The robot's own external-torque estimator (sensing.force robot_estimate): on a real Panda
     the robot's tau_ext_hat_filtered; here a momentum observer on the maker's model of the arm
     (no mass or length error: those are the controller's model's), with sensing.observer's
-    gains and rate."""
+    gains and rate. Sampled, it forms r_k at t_k before the controller samples (`sample_first`):
+    a robot's status carries the estimate of its own instant."""
     o = scenario.sensing.observer
     robot_model = make_model_plant(scenario.arm.model)
     n = robot_model.num_velocities()
     if len(o.gain) not in (1, n):
         raise ConfigError("sensing.observer.gain", f"must have 1 or {n} entries for {scenario.arm.model}, got {len(o.gain)}")
-    return MomentumObserver(robot_model, task, o.gain, period=1.0 / o.rate_hz if o.rate_hz > 0 else 0.0)
+    return MomentumObserver(robot_model, task, o.gain, period=1.0 / o.rate_hz if o.rate_hz > 0 else 0.0,
+                            sample_first=True)
 
 
 def add_actuation(builder: DiagramBuilder, scenario: Scenario, plant: MultibodyPlant,

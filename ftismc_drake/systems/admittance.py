@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from pydrake.systems.analysis import DiscreteTimeApproximation
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Adder, LinearSystem
 
@@ -29,13 +30,19 @@ class AdmittanceFilter(Diagram):
     Input  `desired`: [x_d; xdot_d; xddot_d] (3d).
     Input  `force`: f_e (d), newtons.
     Output `reference`: [x_r; xdot_r; xddot_r] (3d).
-    Continuous state: [xi; xi_dot] (2d), zero by default.
+    State: [xi; xi_dot] (2d), zero by default: continuous, or discrete with `period`.
 
     Eq 10 is linear, so it is Drake's `LinearSystem` (named "eq10") plus an `Adder` for x_d:
     the simulator evaluates both in C++.
+
+    period: 0, or h > 0 for a force that is sampled at t_k = k h and held (a robot's status):
+    then eq 10 is its exact zero-order-hold discretization (Drake's DiscreteTimeApproximation,
+    a matrix exponential), a discrete state [xi; xi_dot] updated at t_k from f_e(t_k). At t_k it
+    is what the continuous filter reaches with f_e held over each period, to rounding, and the
+    output reads the current f_e through xi_ddot as the continuous one does.
     """
 
-    def __init__(self, mass, damping, stiffness):
+    def __init__(self, mass, damping, stiffness, period: float = 0.0):
         super().__init__()
         self.mass = np.asarray(mass, dtype=float)
         self.damping = np.asarray(damping, dtype=float)
@@ -46,10 +53,14 @@ class AdmittanceFilter(Diagram):
                 raise ValueError(f"AdmittanceFilter.{name}: must have {d} entries (as mass), got {getattr(self, name).size}")
         if not np.all(self.mass > 0.0):
             raise ValueError(f"AdmittanceFilter.mass: must be > 0 on every axis, got {self.mass.tolist()}")
+        if not (np.isfinite(period) and period >= 0.0):
+            raise ValueError(f"AdmittanceFilter.period: must be >= 0 s, got {period}")
+        self.period = float(period)
         builder = DiagramBuilder()
-        filt = builder.AddNamedSystem(
-            "eq10", LinearSystem(*admittance_matrices(self.mass, self.damping, self.stiffness))
-        )
+        eq10 = LinearSystem(*admittance_matrices(self.mass, self.damping, self.stiffness))
+        if self.period > 0.0:
+            eq10 = DiscreteTimeApproximation(eq10, self.period)
+        filt = builder.AddNamedSystem("eq10", eq10)
         add = builder.AddNamedSystem("x_d_plus_xi", Adder(2, 3 * d))
         builder.Connect(filt.get_output_port(), add.get_input_port(1))
         builder.ExportInput(add.get_input_port(0), "desired")

@@ -88,6 +88,11 @@ class MomentumObserver(LeafSystem, ArmMomentumModel):
     period: sample period, s (0: continuous).
     with_known_torque: declare Input `known_torque` (n), a modelled joint torque (e.g. a
         friction model) that is not to be reported as external.
+    sample_first: sampled only: take the sample at t_k before every other discrete update at
+        t_k (a Drake unrestricted update, which the simulator handles first), so a sampled
+        controller reads r_k at t_k, as a robot's controller reads the status the robot formed
+        at t_k (the robot's own estimator, `sensing.force: robot_estimate`). False: with the
+        other updates, which then read r_{k-1}, as a controller reads its own observer.
 
     Input  `plant_state`: [q; v] measured.
     Input  `generalized_force`: tau (n), the joint torque the actuators apply, N m.
@@ -97,7 +102,7 @@ class MomentumObserver(LeafSystem, ArmMomentumModel):
     """
 
     def __init__(self, plant: MultibodyPlant, task: TaskSelection, gain, with_known_torque: bool = False,
-                 period: float = 0.0):
+                 period: float = 0.0, sample_first: bool = False):
         super().__init__()
         n = self._init_model(plant, task)
         gain = np.asarray(gain, dtype=float).ravel()
@@ -118,7 +123,10 @@ class MomentumObserver(LeafSystem, ArmMomentumModel):
             # can differ from them by a rounding error, and a torque that changes exactly at
             # the sample would then be read on the wrong side of the change. The sample at
             # the start time integrates nothing (no period has ended; see `_sample`).
-            self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._sample)
+            if sample_first:
+                self.DeclarePeriodicUnrestrictedUpdateEvent(self.period, 0.0, self._sample_first)
+            else:
+                self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._sample)
             self.DeclareInitializationDiscreteUpdateEvent(self._start_sampled)
             ticket = {self.discrete_state_ticket(self._discrete)}
             held = lambda lo, hi: lambda c, o: o.SetFromVector(c.get_discrete_state(self._discrete).value()[lo:hi])  # noqa: E731
@@ -135,13 +143,20 @@ class MomentumObserver(LeafSystem, ArmMomentumModel):
         state.get_mutable_continuous_state().SetFromVector(self.momentum(self._state.Eval(context)))
 
     def _sample(self, context: Context, discrete_state: DiscreteValues) -> None:
+        discrete_state.set_value(0, self._sampled(context))
+
+    def _sample_first(self, context: Context, state: State) -> None:
+        state.get_mutable_discrete_state(self._discrete).SetFromVector(self._sampled(context))
+
+    def _sampled(self, context: Context) -> np.ndarray:
+        """[z_k; r_k; f_hat_k; t_k] at the sample t_k (the class docstring)."""
         n = self._n
         qv = self._state.Eval(context)
         held = context.get_discrete_state(self._discrete).value()
         t = context.get_time()
         z = held[:n] + (t - held[-1]) * self.momentum_rate(context, qv, held[n : 2 * n])
         r = self.gain * (self.momentum(qv) - z)
-        discrete_state.set_value(0, np.concatenate([z, r, self.force_from_residual(qv[:n], r), [t]]))
+        return np.concatenate([z, r, self.force_from_residual(qv[:n], r), [t]])
 
     def _residual(self, context: Context) -> np.ndarray:
         qv = self._state.Eval(context)

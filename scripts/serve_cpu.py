@@ -1,0 +1,107 @@
+"""`ftismc serve`'s CPU time per 1 kHz cycle for two source trees in one run (before and after a
+change), against the simulated robot in the same process over memq://.
+
+    python scripts/serve_cpu.py OLD_TREE NEW_TREE [--controller ftismc_bsp] [--duration 2]
+                                [--pairs 2] [--out serve_cpu.json]
+
+e.g. OLD_TREE from `git archive main ftismc_drake | tar -x -C /tmp/before`. Each pair runs, in
+fresh subprocesses with `PYTHONPATH` on one tree, old then new: each tree's own `runs.robot.serve`
+on panda.yaml with `sensing.force: robot_estimate`, answered in lockstep by that tree's `SimRobot`
+(its CPU is not counted). Per cycle it reports serve's own `cpu` column (status received ->
+command published: the part of the loop the 1 ms deadline measures) and, per run, serve's whole
+loop CPU per cycle (the process's CPU less the robot's, over the cycles: what a 1 kHz loop must
+fit in 1 ms including its logging). Statistics over the cycles after the first 0.1 s (start-up:
+the caches, the first statuses). A benchmark: it prints figures and asserts nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+
+RUN = """
+import json, sys, time
+import numpy as np
+from drake import lcmt_panda_command, lcmt_panda_status
+from pydrake.lcm import DrakeLcm
+from ftismc_drake.runs.robot import LinkConfig, SimRobot, serve
+from ftismc_drake.station.scenario import load_scenario
+
+controller, duration = sys.argv[1], float(sys.argv[2])
+s = load_scenario("panda.yaml", ["sensing: {force: robot_estimate}"], duration=duration)
+lcm = DrakeLcm("memq://")
+robot = SimRobot(s)
+robot_cpu = [0.0]
+
+def publish():
+    msg = robot.status(lcmt_panda_status.kMove)
+    msg.utime = int(time.time() * 1e6)
+    lcm.Publish("PANDA_STATUS", msg.encode())
+
+def on_command(data):
+    c = time.process_time()
+    robot.step(lcmt_panda_command.decode(data).joint_torque)
+    robot.settle()
+    publish()
+    robot_cpu[0] += time.process_time() - c
+
+lcm.Subscribe("PANDA_COMMAND", on_command)
+
+def on_ready():
+    robot.settle()
+    publish()
+
+link = LinkConfig("memq://", first_timeout=5.0, timeout=5.0, command_timeout=60.0)
+start = time.process_time()
+result = serve(s, controller, link, lcm=lcm, on_ready=on_ready)
+total = time.process_time() - start
+skip = int(round(0.1 * s.control.rate_hz))
+cpu = np.asarray(result.cpu)[skip:] * 1e3
+print(json.dumps({"cycles": int(result.t.size), "stopped": result.stopped,
+                  "cpu_ms": {"p50": float(np.percentile(cpu, 50)), "p99": float(np.percentile(cpu, 99)),
+                             "max": float(cpu.max()), "mean": float(cpu.mean())},
+                  "loop_cpu_ms_per_cycle": (total - robot_cpu[0]) / result.t.size * 1e3}))
+"""
+
+
+def run(tree: str, controller: str, duration: float) -> dict:
+    env = {**os.environ, "PYTHONPATH": os.path.abspath(tree)}
+    out = subprocess.run([sys.executable, "-P", "-c", RUN, controller, str(duration)], env=env,
+                         capture_output=True, text=True, check=True).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("old")
+    parser.add_argument("new")
+    parser.add_argument("--controller", default="ftismc_bsp")
+    parser.add_argument("--duration", type=float, default=2.0, help="robot time per run, s")
+    parser.add_argument("--pairs", type=int, default=2)
+    parser.add_argument("--out", default=None, help="write every run's figures here (JSON)")
+    args = parser.parse_args()
+    results: dict[str, list] = {"old": [], "new": []}
+    for k in range(args.pairs):
+        for label, tree in (("old", args.old), ("new", args.new)):
+            results[label].append(run(tree, args.controller, args.duration))
+            print(f"pair {k + 1}/{args.pairs}: {label} done", file=sys.stderr, flush=True)
+    print(f"serve CPU per cycle, {args.controller}, panda.yaml robot_estimate, {args.duration:g} s per run "
+          f"(load average {os.getloadavg()[0]:.2f}):")
+    print(f"{'':>4} {'tree':<5} {'cycles':>6} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8} {'loop ms/cycle':>14}")
+    for k in range(args.pairs):
+        for label in ("old", "new"):
+            r = results[label][k]
+            c = r["cpu_ms"]
+            print(f"{k + 1:>4} {label:<5} {r['cycles']:>6} {c['p50']:>8.3f} {c['p99']:>8.3f} {c['max']:>8.3f} "
+                  f"{r['loop_cpu_ms_per_cycle']:>14.3f}" + (f"  stopped: {r['stopped']}" if r["stopped"] else ""))
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump({"args": vars(args), "results": results}, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
