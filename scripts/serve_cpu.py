@@ -8,9 +8,10 @@ e.g. OLD_TREE from `git archive main ftismc_drake | tar -x -C /tmp/before`. Each
 fresh subprocesses with `PYTHONPATH` on one tree, old then new: each tree's own `runs.robot.serve`
 on panda.yaml with `sensing.force: robot_estimate`, answered in lockstep by that tree's `SimRobot`
 (its CPU is not counted). Per cycle it reports serve's own `cpu` column (status received ->
-command published: the part of the loop the 1 ms deadline measures) and, per run, serve's whole
-loop CPU per cycle (the process's CPU less the robot's, over the cycles: what a 1 kHz loop must
-fit in 1 ms including its logging). Statistics over the cycles after the first 0.1 s (start-up:
+command published: the part of the loop the 1 ms deadline measures), its `cycle_cpu` where the
+tree records it (the whole cycle: the command, then the update to the next sample and the
+recording: what must fit in 1 ms at 1 kHz) and, per run, the loop's mean CPU per cycle (the
+process's CPU less the robot's, over all cycles, waiting included). Statistics over the cycles after the first 0.1 s (start-up:
 the caches, the first statuses). A benchmark: it prints figures and asserts nothing.
 """
 
@@ -27,7 +28,7 @@ import json, sys, time
 import numpy as np
 from drake import lcmt_panda_command, lcmt_panda_status
 from pydrake.lcm import DrakeLcm
-from ftismc_drake.runs.robot import LinkConfig, SimRobot, serve
+from ftismc_drake.runs.robot import LinkConfig, Server, SimRobot, serve
 from ftismc_drake.station.scenario import load_scenario
 
 controller, duration = sys.argv[1], float(sys.argv[2])
@@ -35,11 +36,13 @@ s = load_scenario("panda.yaml", ["sensing: {force: robot_estimate}"], duration=d
 lcm = DrakeLcm("memq://")
 robot = SimRobot(s)
 robot_cpu = [0.0]
+statuses = []
 
 def publish():
     msg = robot.status(lcmt_panda_status.kMove)
     msg.utime = int(time.time() * 1e6)
-    lcm.Publish("PANDA_STATUS", msg.encode())
+    statuses.append(msg.encode())
+    lcm.Publish("PANDA_STATUS", statuses[-1])
 
 def on_command(data):
     c = time.process_time()
@@ -59,11 +62,28 @@ start = time.process_time()
 result = serve(s, controller, link, lcm=lcm, on_ready=on_ready)
 total = time.process_time() - start
 skip = int(round(0.1 * s.control.rate_hz))
-cpu = np.asarray(result.cpu)[skip:] * 1e3
-print(json.dumps({"cycles": int(result.t.size), "stopped": result.stopped,
-                  "cpu_ms": {"p50": float(np.percentile(cpu, 50)), "p99": float(np.percentile(cpu, 99)),
-                             "max": float(cpu.max()), "mean": float(cpu.mean())},
-                  "loop_cpu_ms_per_cycle": (total - robot_cpu[0]) / result.t.size * 1e3}))
+
+def stats(values):
+    ms = np.asarray(values)[skip:] * 1e3
+    return {"p50": float(np.percentile(ms, 50)), "p99": float(np.percentile(ms, 99)), "max": float(ms.max()),
+            "mean": float(ms.mean())}
+
+cycle = getattr(result, "cycle_cpu", None)  # recorded by serve since the change it measures
+# The same statuses again, answered back to back by a fresh Server: serve's cost alone, as on a
+# core of its own (no robot simulation between its cycles to evict its caches).
+server = Server(s, controller)
+advance = getattr(server, "advance", lambda: None)
+replay, replay_cycle = [], []
+for data in statuses:
+    c = time.process_time()
+    server.answer(data)
+    replay.append(time.process_time() - c)
+    advance()
+    replay_cycle.append(time.process_time() - c)
+print(json.dumps({"cycles": int(result.t.size), "stopped": result.stopped, "cpu_ms": stats(result.cpu),
+                  "cycle_cpu_ms": stats(cycle) if cycle is not None else None,
+                  "loop_cpu_ms_per_cycle": (total - robot_cpu[0]) / result.t.size * 1e3,
+                  "replay_cpu_ms": stats(replay), "replay_cycle_cpu_ms": stats(replay_cycle)}))
 """
 
 
@@ -90,13 +110,24 @@ def main() -> int:
             print(f"pair {k + 1}/{args.pairs}: {label} done", file=sys.stderr, flush=True)
     print(f"serve CPU per cycle, {args.controller}, panda.yaml robot_estimate, {args.duration:g} s per run "
           f"(load average {os.getloadavg()[0]:.2f}):")
-    print(f"{'':>4} {'tree':<5} {'cycles':>6} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8} {'loop ms/cycle':>14}")
+    print(f"{'':>4} {'tree':<5} {'cycles':>6} | status -> command: {'p50':>6} {'p99':>6} {'max':>6} ms "
+          f"| whole cycle: {'p50':>6} {'p99':>6} {'max':>6} ms | loop mean {'ms':>6}")
     for k in range(args.pairs):
         for label in ("old", "new"):
             r = results[label][k]
-            c = r["cpu_ms"]
-            print(f"{k + 1:>4} {label:<5} {r['cycles']:>6} {c['p50']:>8.3f} {c['p99']:>8.3f} {c['max']:>8.3f} "
-                  f"{r['loop_cpu_ms_per_cycle']:>14.3f}" + (f"  stopped: {r['stopped']}" if r["stopped"] else ""))
+            c, w = r["cpu_ms"], r["cycle_cpu_ms"]
+            whole = f"{w['p50']:>6.3f} {w['p99']:>6.3f} {w['max']:>6.3f}" if w else f"{'-':>6} {'-':>6} {'-':>6}"
+            print(f"{k + 1:>4} {label:<5} {r['cycles']:>6} | {'':>18}{c['p50']:>6.3f} {c['p99']:>6.3f} {c['max']:>6.3f}    "
+                  f"| {'':>12} {whole}    | {'':>9} {r['loop_cpu_ms_per_cycle']:>6.3f}"
+                  + (f"  stopped: {r['stopped']}" if r["stopped"] else ""))
+    print("the same statuses replayed back to back (serve alone):")
+    print(f"{'':>4} {'tree':<5} | status -> command: {'p50':>6} {'p99':>6} {'max':>6} ms | with the update: "
+          f"{'p50':>6} {'p99':>6} {'max':>6} ms")
+    for k in range(args.pairs):
+        for label in ("old", "new"):
+            c, w = results[label][k]["replay_cpu_ms"], results[label][k]["replay_cycle_cpu_ms"]
+            print(f"{k + 1:>4} {label:<5} | {'':>18}{c['p50']:>6.3f} {c['p99']:>6.3f} {c['max']:>6.3f}    | {'':>16}"
+                  f"{w['p50']:>6.3f} {w['p99']:>6.3f} {w['max']:>6.3f}")
     if args.out:
         with open(args.out, "w") as f:
             json.dump({"args": vars(args), "results": results}, f, indent=1)

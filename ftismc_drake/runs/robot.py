@@ -94,6 +94,8 @@ class ServeResult:
     latency: status received -> command published, s (this process's clock: decoding, the
         controller's update, encoding and publishing).
     cpu: this process's CPU time over the same span, s (the latency on a core of its own).
+    cycle_cpu: CPU time of the whole cycle, s: `cpu`, then the update that moves the controller
+        on to the next sample and the recording (what must fit in a period at 1 kHz).
     age: the status's utime -> command published, s (wall clock; robot and controller on one
         host): latency plus the transport and the wake-up of this process.
     q, v: the measured state; x: the task position the controller's model computes from q, m.
@@ -112,11 +114,12 @@ class ServeResult:
     x_r: np.ndarray
     x_d: np.ndarray
     tau_cmd: np.ndarray
+    cycle_cpu: np.ndarray
     dropped: int = 0
     stopped: str | None = None
 
     def arrays(self) -> dict[str, np.ndarray]:
-        return {k: getattr(self, k) for k in ("t", "latency", "cpu", "age", "q", "v", "x", "x_r", "x_d", "tau_cmd")}
+        return {k: getattr(self, k) for k in ("t", "latency", "cpu", "cycle_cpu", "age", "q", "v", "x", "x_r", "x_d", "tau_cmd")}
 
 
 class _Inbox:
@@ -165,7 +168,16 @@ def check_command(msg: lcmt_panda_command, n: int) -> None:
 
 class Server:
     """The controller side of a scenario against the hardware station, advanced one status at a
-    time: `answer(status)` returns the command for it."""
+    time: `answer(status)` returns the command for it.
+
+    The served diagram is discrete at the controller's period h (its admittance filter exact
+    under the status's hold), so it is stepped as Drake's discrete systems are: for the status
+    of sample k, time k h, the status fixed on the hardware station's input, then the unique
+    periodic update applied (`EvalUniquePeriodicDiscreteUpdate`), what a Simulator's AdvanceTo
+    does at each sample without its event search and integrator. The command is the torque the
+    controller's output hold samples at k (the robot holds it itself), sent before that update
+    (`advance`), which only moves the states on to the next sample.
+    """
 
     def __init__(self, scenario: Scenario, controller: Controller, arm: str = "panda",
                  start_tolerance: float = 0.05):
@@ -178,6 +190,8 @@ class Server:
                               "lcmt_panda_status; use robot_estimate (the robot's joint_torque_external) or observer")
         if scenario.sensing.force == "observer" and scenario.sensing.observer.subtract_disturbance and scenario.disturbance.enabled:
             raise ConfigError("sensing.observer.subtract_disturbance", "a robot does not know the simulated disturbance; set it false")
+        if scenario.control.mode != "discrete":
+            raise ConfigError("control.mode", "serve runs the controller as a robot's computer does, one sample per status: use discrete")
         self.n = len(scenario.arm.q0)
         builder = DiagramBuilder()
         hw = builder.AddNamedSystem("hardware_station", make_hardware_station(self.n, arm))
@@ -186,28 +200,42 @@ class Server:
         builder.ExportOutput(hw.GetOutputPort(f"{arm}.{COMMAND_MESSAGE}"), COMMAND_MESSAGE)
         builder.ExportOutput(side.admittance.GetOutputPort("reference"), "reference")
         builder.ExportOutput(side.trajectory.get_output_port(), "desired")
+        builder.ExportOutput(side.controller.GetOutputPort("generalized_force"), "generalized_force")
         self.diagram = builder.Build()
         self.diagram.set_name(f"serve_{scenario.name}_{side.controller_name}")
         self.controller_name = side.controller_name
         self.kinematics = TaskKinematics(side.model_plant, side.spec.task)
         self.d = side.spec.task_dim
         self.period = 1.0 / scenario.control.rate_hz
-        self.simulator = Simulator(self.diagram)
-        ApplySimulatorConfig(scenario.simulator, self.simulator)
-        self.simulator.set_target_realtime_rate(0.0)  # paced by the statuses, not by a clock
-        self.context = self.simulator.get_mutable_context()
+        self.context = self.diagram.CreateDefaultContext()
+        timing = self.diagram.GetUniquePeriodicDiscreteUpdateAttribute()
+        if (self.context.num_continuous_states() or timing is None
+                or (timing.period_sec(), timing.offset_sec()) != (self.period, 0.0)):
+            raise ConfigError("control.rate_hz", "serve steps the controller side once per status: every sampled system "
+                              "on it (observer, fault guard, stabilizer) must run at control.rate_hz")
         self._status_in = self.diagram.GetInputPort(STATUS_MESSAGE)
-        self._command_out = self.diagram.GetOutputPort(COMMAND_MESSAGE)
+        self._torque_out = self.diagram.GetOutputPort("generalized_force")
         self._status_serializer = _Serializer_[lcmt_panda_status]()
-        self._command_serializer = _Serializer_[lcmt_panda_command]()
         self._status_value = self._status_serializer.CreateDefaultValue()
         self._reference, self._desired = self.diagram.GetOutputPort("reference"), self.diagram.GetOutputPort("desired")
         self._signals = (np.zeros(self.d), np.zeros(self.d))
         self._t0: int | None = None
-        self._t = -math.inf
+        self._k = -1  # the last sample taken
+        self._pending = False  # sample k's update is still to apply
+        # The torque at the sample, before the controller's zero-order hold (build_controller's
+        # `hold_generalized_force`): what the hold takes at k and outputs after the update.
+        ctrl = side.controller
+        hold = ctrl.GetSubsystemByName("hold_generalized_force") if ctrl.HasSubsystemNamed("hold_generalized_force") else None
+        self._held_torque = (hold.get_input_port(), hold.GetMyContextFromRoot(self.context)) if hold is not None else None
+        self._command = lcmt_panda_command()
+        self._command.control_mode_expected = lcmt_panda_status.CONTROL_MODE_TORQUE
+        self._command.num_joint_torque = self.n
+        self._torque = np.zeros(self.n)
 
     def answer(self, data: bytes) -> tuple[lcmt_panda_status, float, bytes]:
-        """(the status, its controller time, the encoded command answering it)."""
+        """(the status, its controller time, the encoded command answering it). Call `advance`
+        once the command is sent (the next `answer` does it otherwise)."""
+        self.advance()
         msg = lcmt_panda_status.decode(data)
         check_status(msg, self.n)
         if self._t0 is None:
@@ -216,37 +244,57 @@ class Server:
                 raise BadMessage(f"the robot starts {off.max():.3g} rad from arm.q0 at joint {int(off.argmax()) + 1} "
                                  f"(tolerance {self.start_tolerance:g} rad): move it to arm.q0 first")
             self._t0 = msg.robot_utime
-        # The controller's sample k nearest the robot's clock, at exactly the time k h at which
-        # Drake schedules its periodic updates: (robot_utime - t0) 1e-6 is one ulp off k h for
-        # some k, and an update scheduled an ulp before its status would read the previous one.
+        # The controller's sample nearest the robot's clock; its time is k h exactly, where
+        # Drake's periodic events fall in the in-process loop ((robot_utime - t0) 1e-6 is one
+        # ulp off k h for some k).
         elapsed = (msg.robot_utime - self._t0) * 1e-6
-        t = round(elapsed / self.period) * self.period
-        if t < self._t:
-            raise BadMessage(f"lcmt_panda_status robot_utime went back by {self._t - elapsed:.6g} s")
-        self._status_serializer.Deserialize(data, self._status_value)
-        if t > self._t:
-            if self._t == -math.inf:  # the first status: the run starts from it
-                self._status_in.FixValue(self.context, self._status_value)
-                self.context.SetTime(t)
-                self.simulator.Initialize()
+        k = round(elapsed / self.period)
+        if k < self._k:
+            raise BadMessage(f"lcmt_panda_status robot_utime went back by {self._k * self.period - elapsed:.6g} s")
+        if k > self._k:
+            context = self.context
+            self._status_serializer.Deserialize(data, self._status_value)
+            if self._k < 0:  # the first status: the run starts from it
+                self._status_in.FixValue(context, self._status_value)
+                context.SetTime(k * self.period)
+                self.diagram.ExecuteInitializationEvents(context)
             else:
-                # The interval ended is advanced with the status it began with (held, as a
-                # sampled controller holds its inputs); the updates at t then read this one.
-                self.simulator.AdvanceTo(t)
-                self._status_in.FixValue(self.context, self._status_value)
-            # What the controller samples at t (before the updates at t move the admittance's
-            # state on to the next sample); cached, so the updates reuse it.
+                # Samples without a status of their own (dropped) see the last one held, as a
+                # sampled controller holds its inputs; sample k then reads this one.
+                for j in range(self._k + 1, k):
+                    context.SetTime(j * self.period)
+                    context.SetDiscreteState(self.diagram.EvalUniquePeriodicDiscreteUpdate(context))
+                self._status_in.FixValue(context, self._status_value)
+                context.SetTime(k * self.period)
+            # What the controller samples at k (before the update moves the admittance's state
+            # on to the next sample); cached, so the update reuses it.
             d = self.d
-            self._signals = (self._reference.Eval(self.context)[:d], self._desired.Eval(self.context)[:d])
-            self.simulator.AdvancePendingEvents()
-            self._t = t
-        command = lcmt_panda_command.decode(self._command_serializer.Serialize(self._command_out.EvalAbstract(self.context)))
+            self._signals = (self._reference.Eval(context)[:d], self._desired.Eval(context)[:d])
+            self._k, self._pending = k, True
+            if self._held_torque is not None:
+                port, hold_context = self._held_torque
+                self._torque = port.Eval(hold_context)
+            else:  # a controller without that hold: its output after the update
+                self.advance()
+                self._torque = self._torque_out.Eval(context)
+        command = self._command
         command.utime = msg.utime  # its age at the driver is this loop's latency
-        return msg, t, command.encode()
+        command.joint_torque = self._torque.tolist()
+        return msg, k * self.period, command.encode()
+
+    def advance(self) -> None:
+        """Applies the update of the last sample answered (moves the states on to the next)."""
+        if self._pending:
+            self.context.SetDiscreteState(self.diagram.EvalUniquePeriodicDiscreteUpdate(self.context))
+            self._pending = False
 
     def signals(self) -> tuple[np.ndarray, np.ndarray]:
         """(x_r, x_d) that the last command was computed from."""
         return self._signals
+
+    def torque(self) -> np.ndarray:
+        """The torque the last command carries, N m."""
+        return self._torque
 
 
 def serve(scenario: Scenario, controller: Controller, link: LinkConfig | None = None,
@@ -265,14 +313,18 @@ def serve(scenario: Scenario, controller: Controller, link: LinkConfig | None = 
     inbox = _Inbox(lcm, link.status_channel)
     if on_ready is not None:
         on_ready()
-    rows: dict[str, list] = {k: [] for k in ("t", "latency", "cpu", "age", "q", "v", "x", "x_r", "x_d", "tau_cmd")}
+    # One tuple per cycle, turned into arrays (and x computed) after the loop: the loop does
+    # only what the next status needs.
+    keys = ("t", "latency", "cpu", "age", "q", "v", "x_r", "x_d", "tau_cmd")
+    rows: list[tuple] = []
+    cycle_cpu: list[float] = []
     stopped, dropped, timeout = None, 0, link.first_timeout
     while True:
         count = inbox.count
         data = _wait(lcm, inbox, timeout)
         received, cpu = time.perf_counter(), time.process_time()
         if data is None:
-            t_last = rows["t"][-1] if rows["t"] else None
+            t_last = rows[-1][0] if rows else None
             stopped = (f"no {STATUS_MESSAGE} on {link.status_channel} for {timeout:g} s"
                        + (f" after t = {t_last:.3f} s: stopped sending commands" if t_last is not None
                           else f" (is the robot's driver or `ftismc sim-robot` running on {lcm.get_lcm_url()!r}?)"))
@@ -285,20 +337,23 @@ def serve(scenario: Scenario, controller: Controller, link: LinkConfig | None = 
                        f"beyond --command-timeout {link.command_timeout:g} s (the driver would drop it): not sent, stopped")
             break
         lcm.Publish(link.command_channel, command)
-        sent, wall, cpu = time.perf_counter(), time.time(), time.process_time() - cpu
+        sent, wall, cpu_sent = time.perf_counter(), time.time(), time.process_time()
         if msg.robot_mode in (lcmt_panda_status.kReflex, lcmt_panda_status.kUserStopped):
             stopped = f"the robot reports mode {'reflex' if msg.robot_mode == lcmt_panda_status.kReflex else 'user stopped'} at t = {t:.3f} s"
             break
-        q, v = np.asarray(msg.joint_position), np.asarray(msg.joint_velocity)
-        x_r, x_d = server.signals()
-        for key, value in (("t", t), ("latency", sent - received), ("cpu", cpu), ("age", wall - msg.utime * 1e-6), ("q", q), ("v", v),
-                           ("x", server.kinematics.position(q)), ("x_r", x_r), ("x_d", x_d),
-                           ("tau_cmd", np.asarray(lcmt_panda_command.decode(command).joint_torque))):
-            rows[key].append(value)
+        server.advance()
+        rows.append((t, sent - received, cpu_sent - cpu, wall - msg.utime * 1e-6, msg.joint_position, msg.joint_velocity,
+                     *server.signals(), server.torque()))
+        cycle_cpu.append(time.process_time() - cpu)
         timeout = link.timeout
         if t >= duration - 0.5 * server.period:
             break
-    arrays = {k: (np.column_stack(v) if v and np.ndim(v[0]) else np.asarray(v, dtype=float)) for k, v in rows.items()}
+    columns = dict(zip(keys, zip(*rows))) if rows else {}
+    arrays = {k: (np.column_stack(columns[k]) if k in ("q", "v", "x_r", "x_d", "tau_cmd") else np.asarray(columns[k], dtype=float))
+              if rows else np.zeros(0) for k in keys}
+    arrays["x"] = (np.column_stack([server.kinematics.position(q) for q in arrays["q"].T]) if rows
+                   else np.zeros(0))
+    arrays["cycle_cpu"] = np.asarray(cycle_cpu[: len(rows)], dtype=float)
     return ServeResult(**arrays, dropped=max(0, dropped), stopped=stopped)
 
 

@@ -117,6 +117,8 @@ def build_controller(
         builder.AddNamedSystem("ismc_layer", layer)
     laws = [nominal] + ([layer] if layer is not None else [])
     for law in laws:
+        if execution.discrete and hasattr(law, "set_memoize"):
+            law.set_memoize(False)  # evaluated once per sample (TaskSpaceLaw.set_memoize)
         builder.Connect(model.GetOutputPort("task_state"), law.GetInputPort("task_state"))
         if law.HasInputPort("integral"):
             # The law's integral state lives in a Drake integrator (see controllers.base).

@@ -108,6 +108,7 @@ class TaskSpaceLaw(LeafSystem):
         self._ref_port = self.DeclareVectorInputPort("reference", 3 * task_dim)
         self._z_size = 0
         self._z_port = None
+        self._memoize = True
 
     # ---- integral state -------------------------------------------------------------------
     def _declare_integral(self, size: int) -> None:
@@ -165,12 +166,21 @@ class TaskSpaceLaw(LeafSystem):
         last = [None, None]
 
         def cached(context: Context) -> np.ndarray:
+            if not self._memoize:
+                return calc(context)
             k = key(context)
             if last[0] is None or k != last[0]:
                 last[1], last[0] = calc(context), k
             return last[1]
 
         return cached
+
+    def set_memoize(self, memoize: bool) -> None:
+        """Whether outputs reuse their last result for the same inputs (default True). Off under
+        discrete execution (`build_controller`): the law is evaluated at the samples only, where
+        Drake's cache computes each output once, and the key would cost a few input
+        evaluations per sample for nothing. Either way the outputs are the same, bit for bit."""
+        self._memoize = bool(memoize)
 
     def _input_tickets(self) -> set:
         return {self._task_port.ticket(), self._ref_port.ticket()}
