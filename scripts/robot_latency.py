@@ -6,8 +6,9 @@ in-process simulation of the same scenario.
                                     [--out results/robot_latency]
 
 Prints, and writes to OUT/robot_latency.json: serve's latency per cycle (status received ->
-command published; and the status's age when its command left: the deadline), the number of
-1 ms deadlines missed, sim-robot's counts (ticks answered in time, with an older command, late),
+command published; and the status's age when its command left: the deadline, from the status's
+publication, so it is the controller's even when sim-robot's own tick takes longer than 1 ms),
+serve's CPU per cycle (to the command, and the whole cycle), the number of 1 ms deadlines missed, sim-robot's counts (ticks answered in time, with an older command, late),
 the tracking RMSE after metrics.rmse_after of both runs and their ratio, and the load average
 before and after (the machine is shared: the figures depend on it). Linux, root (unshare).
 """
@@ -76,6 +77,7 @@ wait $sim || echo "sim-robot exit $?" >> {out}/rc
         "cycles": int(t[ticks].size),
         "latency_ms": percentiles(data["latency"][ticks]),
         "cpu_ms": percentiles(data["cpu"][ticks]),
+        "cycle_cpu_ms": percentiles(data["cycle_cpu"][ticks]),
         "age_ms": percentiles(data["age"][ticks]),
         "missed_1ms_deadlines": int(np.sum(data["age"][ticks] > 1e-3)),
         "sim_robot": dict(zip(("ticks", "wall_s", "answered_in_time", "older_command", "held", "published_late"),

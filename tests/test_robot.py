@@ -19,13 +19,20 @@ from pydrake.lcm import DrakeLcm
 from pydrake.systems.lcm import _Serializer_
 
 from ftismc_drake.arms.plant import make_model_plant
-from ftismc_drake.runs.robot import BadMessage, LinkConfig, SimRobot, check_command, serve
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ZeroOrderHold
+from scipy.linalg import expm
+
+from ftismc_drake.runs.robot import BadMessage, LinkConfig, Server, SimRobot, check_command, serve
 from ftismc_drake.runs.simulate import simulate
 from ftismc_drake.station.hardware import make_hardware_station
 from ftismc_drake.station.scenario import load_scenario
 from ftismc_drake.station.station import make_station, task_selection
+from ftismc_drake.systems.admittance import AdmittanceFilter, admittance_matrices
 from ftismc_drake.systems.sensing.external_torque import ExternalTorqueToForce
-from ftismc_drake.systems.task_space import TaskKinematics
+from ftismc_drake.systems.sensing.momentum_observer import MomentumObserver
+from ftismc_drake.systems.task_space import TaskKinematics, TaskSelection
 from ftismc_drake.util.validation import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -171,26 +178,224 @@ def loopback_robot(lcm, scenario, stop_after=None, make_status=None):
     return on_ready, record
 
 
-def test_serve_over_memq_tracks_like_the_in_process_run():
-    s = panda(0.3, ["gains: {switching: {kind: saturation}}"])
-    reference = simulate(s, "ctc")
+def serve_beside_in_process(s, controller):
+    """(serve over memq:// answered in lockstep by the simulated robot, the in-process run)."""
+    reference = simulate(s, controller)
     lcm = DrakeLcm("memq://")
     on_ready, record = loopback_robot(lcm, s)
-    result = serve(s, "ctc", LinkConfig("memq://", first_timeout=1.0, timeout=1.0, command_timeout=10.0), lcm=lcm, on_ready=on_ready)
+    result = serve(s, controller, LinkConfig("memq://", first_timeout=1.0, timeout=1.0, command_timeout=10.0), lcm=lcm,
+                   on_ready=on_ready)
     assert result.stopped is None
-    # One command per status, t = 0 .. 0.3 s; the last is published as serve ends, undelivered.
-    assert result.t.size == 301 and record["commands"] == 300
-    np.testing.assert_allclose(result.t, reference.logs["t"][: result.t.size], rtol=0, atol=1e-12)
-    # The same world and controller; serve integrates the admittance with each status held over
-    # its period and maps tau_ext with q held, where the in-process loop sees q continuously.
-    # Measured over 0.3 s: max |dx| = 7.3e-6 m (the arm moves 2.1e-2 m), tracking RMSE per axis
-    # within 0.21 % of the in-process run's (1.55e-3, 4.08e-4, 1.09e-3 m).
-    x, x_ref = result.x, reference.logs["x"][:, : result.t.size]
-    e, e_ref = x - result.x_r, x_ref - reference.logs["x_r"][:, : result.t.size]
-    assert np.max(np.abs(x - x_ref)) < 2e-5
-    rmse, rmse_ref = np.sqrt(np.mean(e**2, axis=1)), np.sqrt(np.mean(e_ref**2, axis=1))
-    np.testing.assert_allclose(rmse, rmse_ref, rtol=0.01)
+    # One command per status, t = 0 .. duration; the last is published as serve ends, undelivered.
+    k = int(round(s.duration * 1000)) + 1
+    assert result.t.size == k and record["commands"] == k - 1
+    return result, reference.logs
+
+
+def rmse(e):
+    return np.sqrt(np.mean(e**2, axis=1))
+
+
+def test_serve_over_memq_is_the_in_process_run():
+    """sensing.force robot_estimate: the in-process controller side reads the sampled status as
+    serve does (the admittance exact under the hold, the robot's estimate of sample k at k), so
+    the two loops are one sampled system. Measured over 0.3 s of ctc: max |dx| 1.7e-15 m (the arm
+    moves 2.1e-2 m), torques within 6.2e-13 N m, tracking RMSE equal to all printed digits."""
+    s = panda(0.3, ["gains: {switching: {kind: saturation}}"])
+    result, logs = serve_beside_in_process(s, "ctc")
+    k = result.t.size
+    np.testing.assert_array_equal(result.t, logs["t"][:k])  # serve's samples fall on Drake's, k h
+    x_ref = logs["x"][:, :k]
+    assert np.max(np.abs(result.x - x_ref)) < 1e-12
+    assert np.max(np.abs(result.x_r - logs["x_r"][:, :k])) < 1e-12
+    # The log at t_k shows the hold before its update there: the torque of sample k - 1.
+    assert np.max(np.abs(result.tau_cmd[:, :-1] - logs["tau_cmd"][:, 1:k])) < 1e-9
+    np.testing.assert_allclose(rmse(result.x - result.x_r), rmse(x_ref - logs["x_r"][:, :k]), rtol=1e-9)
     assert np.max(np.abs(x_ref[:, -1] - x_ref[:, 0])) > 1e-3  # it did move
+
+
+def test_serve_over_memq_tracks_ftismc_bsp_like_the_in_process_run():
+    """The Done-when's controller (panda.yaml's saturated switching). Measured over 1 s: the
+    in-process RMSE with q0[0] moved by +-1e-12 and 2e-12 rad spreads by at most 5.3e-11 of
+    itself per axis; serve differs from the in-process run by at most 2.7e-11 of it. The bound
+    here, 1e-8, is 190 times that spread, and fails on a difference of the loops themselves: with
+    the robot's estimate one sample late in process (as before), the RMSE differs by 2.6e-4 of
+    itself over this test's 0.3 s."""
+    s = panda(0.3)
+    result, logs = serve_beside_in_process(s, "ftismc_bsp")
+    k = result.t.size
+    two, one = rmse(result.x - result.x_r), rmse((logs["x"] - logs["x_r"])[:, :k])
+    np.testing.assert_allclose(two, one, rtol=1e-8, atol=0)
+    assert np.max(np.abs(result.x - logs["x"][:, :k])) < 1e-9
+
+
+def test_sampled_admittance_is_eq10_exact_under_a_held_force():
+    """AdmittanceFilter(period h): at t_k the state is exp(A h) x_{k-1} + int_0^h exp(A s) ds B f_{k-1}
+    (scipy's expm of the augmented matrix, an independent statement of the hold), and it is what
+    the continuous filter integrates with the same force held, from the first sample."""
+    m, b, k, h = np.array([20.0, 2.0]), np.array([20.0, 3.0]), np.array([100.0, 50.0]), 1e-3
+    A, B, _, _ = admittance_matrices(m, b, k)
+    aug = np.zeros((6, 6))
+    aug[:4, :4], aug[:4, 4:] = A * h, B * h
+    E = expm(aug)
+    Ad, Bd = E[:4, :4], E[:4, 4:]
+    forces = [np.array([5.0, -2.0]), np.array([7.0, 1.0]), np.array([-3.0, 4.0]), np.array([0.0, 0.5])]
+    sampled, continuous = AdmittanceFilter(m, b, k, period=h), AdmittanceFilter(m, b, k)
+    sims = {}
+    for name, system in (("sampled", sampled), ("continuous", continuous)):
+        sim = Simulator(system)
+        sim.get_mutable_integrator().set_target_accuracy(1e-12)
+        system.GetInputPort("desired").FixValue(sim.get_mutable_context(), np.zeros(6))
+        sims[name] = sim
+    x = np.zeros(4)
+    for j, f in enumerate(forces):
+        for name, system in (("sampled", sampled), ("continuous", continuous)):
+            ctx = sims[name].get_mutable_context()
+            system.GetInputPort("force").FixValue(ctx, f)
+            ref = system.GetOutputPort("reference").Eval(ctx)
+            # xi_ddot reads the force of this instant in both (the output's feedthrough).
+            np.testing.assert_allclose(ref[4:], (f - b * x[2:] - k * x[:2]) / m, rtol=1e-9, atol=1e-12)
+            np.testing.assert_allclose(ref[:4], x, rtol=1e-9, atol=1e-15, err_msg=f"{name} at sample {j}")
+        if j == 0:
+            np.testing.assert_array_equal(sims["sampled"].get_context().get_discrete_state_vector().CopyToVector(), np.zeros(4))
+        x = Ad @ x + Bd @ f
+        for sim in sims.values():
+            sim.AdvanceTo((j + 1) * h)
+    assert np.max(np.abs(x[:2])) > 1e-6  # it moved
+    with pytest.raises(ValueError, match="period: must be >= 0"):
+        AdmittanceFilter(m, b, k, period=-1e-3)
+
+
+@pytest.mark.parametrize("first", [True, False])
+def test_robot_estimator_samples_before_the_controller(first):
+    """sample_first: a zero-order hold at the same period reads the observer's r_k at t_k (a
+    robot's status carries the estimate of its own instant); without it, r_{k-1}."""
+    plant = make_model_plant("two_link.sdf")
+    task = TaskSelection("ee", (0.0, 0.0, 0.0), ("x", "z"), (0.0, 0.0))
+    h = 1e-3
+    builder = DiagramBuilder()
+    obs = builder.AddSystem(MomentumObserver(plant, task, [200.0], period=h, sample_first=first))
+    hold = builder.AddSystem(ZeroOrderHold(h, 2))
+    builder.Connect(obs.GetOutputPort("residual"), hold.get_input_port())
+    builder.ExportInput(obs.GetInputPort("plant_state"), "state")
+    builder.ExportInput(obs.GetInputPort("generalized_force"), "tau")
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    ctx = sim.get_mutable_context()
+    diagram.GetInputPort("state").FixValue(ctx, [0.4, 1.9, 1.2, -0.7])
+    diagram.GetInputPort("tau").FixValue(ctx, [3.0, -1.5])
+    sim.Initialize()
+    residuals = []
+    for k in range(1, 5):
+        sim.AdvanceTo((k + 0.5) * h)
+        r = obs.GetOutputPort("residual").Eval(obs.GetMyContextFromRoot(ctx)).copy()
+        held = hold.get_output_port().Eval(hold.GetMyContextFromRoot(ctx))
+        np.testing.assert_array_equal(held, r if first else residuals[-1] if residuals else np.zeros(2))
+        residuals.append(r)
+    assert not np.array_equal(residuals[-1], residuals[-2])  # r moves every sample: the test can tell
+
+
+def test_serve_takes_each_status_at_its_sample_and_holds_a_missing_one():
+    """A status's robot_utime is rounded to the controller's sample k and taken at k h exactly
+    (where Drake's periodic events fall); a status at the same sample again gets the same command;
+    a sample without a status (dropped) is taken with the last status held."""
+    s = panda(1.0)
+    q0 = s.arm.q0
+
+    def status(utime, q_shift=0.0):
+        msg = status_message(q=np.asarray(q0) + q_shift, t_us=utime)
+        msg.utime = 1_000_000 + utime
+        return msg.encode()
+
+    jittered, exact = Server(s, "ctc"), Server(s, "ctc")
+    for k, jitter in enumerate([0, 3, -2, 1, 0]):
+        _, t, command = jittered.answer(status(1000 * k + jitter, 1e-3 * k))
+        _, t_exact, command_exact = exact.answer(status(1000 * k, 1e-3 * k))
+        assert t == k * jittered.period and t_exact == t
+        np.testing.assert_array_equal(lcmt_panda_command.decode(command).joint_torque,
+                                      lcmt_panda_command.decode(command_exact).joint_torque)
+    _, t_again, again = exact.answer(status(4000, 1e-3 * 4))
+    assert t_again == t and again == command_exact
+    dropped, held = Server(s, "ctc"), Server(s, "ctc")
+    for k in (0, 1):
+        dropped.answer(status(1000 * k, 1e-3 * k))
+        held.answer(status(1000 * k, 1e-3 * k))
+    held.answer(status(2000, 1e-3))  # sample 2 sees the status of sample 1 (q, v, tau_ext held)
+    a, b = dropped.answer(status(3000, 3e-3))[2], held.answer(status(3000, 3e-3))[2]
+    a, b = lcmt_panda_command.decode(a), lcmt_panda_command.decode(b)
+    assert a.utime == b.utime == 1_003_000
+    np.testing.assert_array_equal(a.joint_torque, b.joint_torque)
+
+
+def test_serve_sends_the_hardware_stations_command_for_the_held_torque():
+    """serve sends the torque before the update of its sample (the robot holds it); after the
+    update, the hardware station's own PandaCommandSender message carries the same torque."""
+    s = panda(1.0)
+    server = Server(s, "ctc")
+    for k in range(3):
+        msg = status_message(q=np.asarray(s.arm.q0) + 1e-3 * k, t_us=1000 * k)
+        _, _, data = server.answer(msg.encode())
+        server.advance()
+        ours = lcmt_panda_command.decode(data)
+        value = server.diagram.GetOutputPort("lcmt_panda_command").EvalAbstract(server.context)
+        drake = lcmt_panda_command.decode(_Serializer_[lcmt_panda_command]().Serialize(value))
+        assert ours.utime == msg.utime
+        for name in ("num_joint_position", "joint_position", "num_joint_velocity", "joint_velocity", "num_joint_torque",
+                     "control_mode_expected"):
+            assert getattr(ours, name) == getattr(drake, name), name
+        np.testing.assert_array_equal(ours.joint_torque, drake.joint_torque)
+        assert np.max(np.abs(ours.joint_torque)) > 1.0
+
+
+def test_serve_refuses_a_controller_it_cannot_step_per_status():
+    with pytest.raises(ConfigError, match="control.mode.*use discrete"):
+        Server(panda(1.0, ["control: {mode: continuous}", "arm: {torque_rate_limit: []}"]), "ctc")
+    observer = "sensing: {force: observer, observer: {rate_hz: 500.0, subtract_disturbance: false}}"
+    with pytest.raises(ConfigError, match="control.rate_hz.*every sampled system"):
+        Server(panda(1.0, [observer]), "ctc")
+    Server(panda(1.0, [observer.replace("500.0", "1000.0")]), "ctc")  # at the controller's rate it runs
+
+
+def test_sim_robot_behind_its_clock_does_not_catch_up_in_a_burst(monkeypatch):
+    """Ticks that take 3 ms to simulate are published as soon as they are done (late); once the
+    ticks are fast again the statuses go out at 1 kHz from there, never a burst of the backlog."""
+    import ftismc_drake.runs.robot as robot_module
+
+    slow = {"ticks": 0}
+
+    class SlowRobot(robot_module.SimRobot):
+        """Its clock without its physics: 3 ms per tick for 10 ticks, then next to nothing."""
+
+        def step(self, tau):
+            slow["ticks"] += 1
+            if slow["ticks"] <= 10:
+                time.sleep(3e-3)
+            self.context.SetTime(self.context.get_time() + self.period)
+
+        def settle(self):
+            pass
+
+    monkeypatch.setattr(robot_module, "SimRobot", SlowRobot)
+    lcm = DrakeLcm("memq://")
+    published = []
+
+    def answer(data):
+        msg = lcmt_panda_status.decode(data)
+        published.append(time.perf_counter())
+        command = lcmt_panda_command()
+        command.utime, command.control_mode_expected = msg.utime, lcmt_panda_status.CONTROL_MODE_TORQUE
+        command.num_joint_torque, command.joint_torque = 7, [0.0] * 7
+        lcm.Publish("PANDA_COMMAND", command.encode())
+
+    lcm.Subscribe("PANDA_STATUS", answer)
+    result = robot_module.sim_robot(panda(0.03), LinkConfig("memq://", first_timeout=1.0, timeout=1.0), lcm=lcm)
+    assert result.stopped is None and result.steps == 30
+    assert result.late_ticks >= 5  # the slow ticks
+    # The fast ticks, after the slow ones, at 1 kHz from where it fell behind. Without the
+    # restart they go out back to back (gaps of ~0.1-0.3 ms) until the 30 ms backlog is made
+    # up; a stall of this process can still shorten the one gap after it, hence the median.
+    gaps = np.diff(published[12:])
+    assert np.median(gaps) > 0.9e-3, gaps
 
 
 def test_serve_stops_sending_when_the_status_stream_is_lost():

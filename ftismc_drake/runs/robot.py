@@ -468,7 +468,12 @@ def sim_robot(scenario: Scenario, link: LinkConfig | None = None, duration: floa
     tick's deadline is applied a tick late, one older than the link's timeout is dropped for
     gravity compensation and damping, and a silence of `timeout` stops the robot
     (`stopped`), as does a joint beyond its velocity limit (the Panda's reflex: a last status
-    in reflex mode). Ends at `duration` s (default the scenario's). `lockstep` waits for each
+    in reflex mode). Pacing: tick k's status goes out at its wall time (k h after the first),
+    or, when the simulation of the ticks before it took longer (sim-robot costs more than 1 ms
+    per tick on a slow machine), as soon as they are done, and the clock restarts from there
+    (no burst of backlogged ticks; the robot's time runs slower than the wall's). Either way a
+    command is in time when it arrives within h of its own status's publication, so the
+    deadline counted is the controller's. Ends at `duration` s (default the scenario's). `lockstep` waits for each
     status's answer (up to the link's timeout) instead of one period, and does not pace: the
     two-process loop without deadlines, for a machine too slow or too loaded for 1 kHz."""
     realtime = realtime and not lockstep
@@ -489,8 +494,14 @@ def sim_robot(scenario: Scenario, link: LinkConfig | None = None, duration: floa
             break
         if realtime and now < tick_wall:
             time.sleep(tick_wall - now)
-        elif realtime and now - tick_wall > h:
+            now = time.perf_counter()
+        if realtime and now - tick_wall > h:
+            # More than a period behind its clock (a tick that took longer than h to simulate,
+            # or a stall): publish now and pace the next tick from here, never a backlog of
+            # ticks in a burst. The robot's time then runs slower than the wall's; each
+            # status's deadline still starts at its own publication.
             result.late_ticks += started
+            tick_wall = now
         if started:
             robot.settle()
         msg = robot.status(lcmt_panda_status.kMove if started else lcmt_panda_status.kIdle)
