@@ -360,8 +360,8 @@ def serve(scenario: Scenario, controller: Controller, link: LinkConfig | None = 
 @dataclass
 class SimRobotResult:
     """What `sim-robot` did. steps: 1 kHz ticks simulated; commanded: ticks with the command that
-    answered their status; late_commands: ticks that applied an older command (the answer came
-    after the tick's deadline); held: ticks at gravity compensation and damping (no valid
+    answered their status, received within the tick's deadline; late_commands: ticks whose
+    answer came later (or not at all), which applied the newest command received; held: ticks at gravity compensation and damping (no valid
     command); late_ticks: ticks published more than one period late (the simulation fell behind
     real time); wall_s: the loop's wall time, s; stopped: None at the duration, else why (one
     line). x, t: the simulated task position (truth) at each tick."""
@@ -519,6 +519,10 @@ def sim_robot(scenario: Scenario, link: LinkConfig | None = None, duration: floa
             check_command(command, robot.n)
             last, last_time = command, time.perf_counter()
             if command.utime == msg.utime:
+                if started and last_time > deadline:
+                    # Received after its deadline (this process woke late: LCM does not say
+                    # when it arrived): applied now, counted as late, never as in time.
+                    break
                 answer = command
         if not started:
             if answer is None:
