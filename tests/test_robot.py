@@ -192,41 +192,25 @@ def serve_beside_in_process(s, controller):
     return result, reference.logs
 
 
-def rmse(e):
-    return np.sqrt(np.mean(e**2, axis=1))
-
-
-def test_serve_over_memq_is_the_in_process_run():
+@pytest.mark.parametrize("controller, extra", [("ctc", ["gains: {switching: {kind: saturation}}"]), ("ftismc_bsp", [])])
+def test_serve_over_memq_is_the_in_process_run_bit_for_bit(controller, extra):
     """sensing.force robot_estimate: the in-process controller side reads the sampled status as
-    serve does (the admittance exact under the hold, the robot's estimate of sample k at k), so
-    the two loops are one sampled system. Measured over 0.3 s of ctc: max |dx| 1.7e-15 m (the arm
-    moves 2.1e-2 m), torques within 6.2e-13 N m, tracking RMSE equal to all printed digits."""
-    s = panda(0.3, ["gains: {switching: {kind: saturation}}"])
-    result, logs = serve_beside_in_process(s, "ctc")
+    serve does (the admittance exact under the hold, the robot's estimate of sample k at k), and
+    serve and sim-robot take their samples at Drake's k h: the two loops are one sampled system,
+    to the last bit, even for the chattering-prone ftismc_bsp (panda.yaml's, 0.3 s). Before,
+    ctc differed by 7.3e-6 m over 0.3 s; with only the robot's estimate one sample late again,
+    ftismc_bsp's RMSE differs by 2.6e-4 of itself, and with sim-robot's ticks at t + h instead
+    of k h, q differs by up to 4e-15 rad (rounding, which chattering amplifies over seconds)."""
+    s = panda(0.3, extra)
+    result, logs = serve_beside_in_process(s, controller)
     k = result.t.size
-    np.testing.assert_array_equal(result.t, logs["t"][:k])  # serve's samples fall on Drake's, k h
-    x_ref = logs["x"][:, :k]
-    assert np.max(np.abs(result.x - x_ref)) < 1e-12
-    assert np.max(np.abs(result.x_r - logs["x_r"][:, :k])) < 1e-12
+    np.testing.assert_array_equal(result.t, logs["t"][:k])
+    for key in ("q", "v", "x", "x_r", "x_d"):
+        np.testing.assert_array_equal(getattr(result, key), logs[key][:, :k], err_msg=key)
     # The log at t_k shows the hold before its update there: the torque of sample k - 1.
-    assert np.max(np.abs(result.tau_cmd[:, :-1] - logs["tau_cmd"][:, 1:k])) < 1e-9
-    np.testing.assert_allclose(rmse(result.x - result.x_r), rmse(x_ref - logs["x_r"][:, :k]), rtol=1e-9)
-    assert np.max(np.abs(x_ref[:, -1] - x_ref[:, 0])) > 1e-3  # it did move
-
-
-def test_serve_over_memq_tracks_ftismc_bsp_like_the_in_process_run():
-    """The Done-when's controller (panda.yaml's saturated switching). Measured over 1 s: the
-    in-process RMSE with q0[0] moved by +-1e-12 and 2e-12 rad spreads by at most 5.3e-11 of
-    itself per axis; serve differs from the in-process run by at most 2.7e-11 of it. The bound
-    here, 1e-8, is 190 times that spread, and fails on a difference of the loops themselves: with
-    the robot's estimate one sample late in process (as before), the RMSE differs by 2.6e-4 of
-    itself over this test's 0.3 s."""
-    s = panda(0.3)
-    result, logs = serve_beside_in_process(s, "ftismc_bsp")
-    k = result.t.size
-    two, one = rmse(result.x - result.x_r), rmse((logs["x"] - logs["x_r"])[:, :k])
-    np.testing.assert_allclose(two, one, rtol=1e-8, atol=0)
-    assert np.max(np.abs(result.x - logs["x"][:, :k])) < 1e-9
+    np.testing.assert_array_equal(result.tau_cmd[:, :-1], logs["tau_cmd"][:, 1:k])
+    x = logs["x"][:, :k]
+    assert np.max(np.abs(x[:, -1] - x[:, 0])) > 1e-3  # it did move
 
 
 def test_sampled_admittance_is_eq10_exact_under_a_held_force():

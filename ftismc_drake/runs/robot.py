@@ -443,7 +443,10 @@ class SimRobot:
 
     def step(self, tau: np.ndarray) -> None:
         self._tau_in.FixValue(self.context, np.asarray(tau, dtype=float))
-        self.simulator.AdvanceTo(self.context.get_time() + self.period)
+        # To the next tick at exactly k h, where Drake's periodic events fall (t + h is an ulp
+        # off for some k, which adds a step of an ulp and moves the integration off the
+        # in-process run's).
+        self.simulator.AdvanceTo((round(self.context.get_time() / self.period) + 1) * self.period)
 
     def reflex(self) -> str | None:
         """The Panda's velocity reflex: a joint beyond its velocity limit stops the robot (the
