@@ -508,11 +508,13 @@ def sim_robot(scenario: Scenario, link: LinkConfig | None = None, duration: floa
         if started:
             robot.settle()
         msg = robot.status(lcmt_panda_status.kMove if started else lcmt_panda_status.kIdle)
+        stamp = time.perf_counter()
         msg.utime = int(time.time() * 1e6)
         lcm.Publish(link.status_channel, msg.encode())
         if robot.context.get_time() >= duration - 0.5 * h:
             break  # the last status, at the duration: the controller ends on it
-        deadline = time.perf_counter() + (link.timeout if lockstep and started else h)
+        # From the stamp serve's `age` also starts at, not from whenever this process runs next.
+        deadline = stamp + (link.timeout if lockstep and started else h)
         answer = None
         while answer is None:
             data = _wait(lcm, inbox, max(deadline - time.perf_counter(), 1e-4))
