@@ -121,6 +121,31 @@ MODULES["ftismc_drake/runs/metrics.py"] = MODULES["ftismc_drake/runs/metrics.py"
     "tests/test_real_arms.py::test_ratios_are_the_commanded_torque_and_the_rate_over_the_limits",
 ]
 
+# The modules added with the stabilizers, torque-rate limiter, LCM station, table contact and
+# fixed-time observer (issue 23, second round). `tests/test_new_module_formulas.py` holds the tests
+# this study prompted; the loops over UDP multicast in two processes are left to the suite.
+STAB, STUDY, RATE, ROBOT = ("tests/test_stabilizers.py", "tests/test_stability_study.py",
+                            "tests/test_torque_rate_limiter.py", "tests/test_robot.py")
+NEW = "tests/test_new_module_formulas.py"
+SLOW_DESELECT += [
+    f"{ROBOT}::test_sim_robot_and_serve_as_two_processes_over_udp_multicast_in_a_private_namespace",
+    f"{STUDY}::test_stability_command_writes_the_map_and_resumes",
+]
+MODULES.update({
+    "ftismc_drake/systems/stabilizers/passivity.py": [NEW, STAB, STUDY],
+    "ftismc_drake/systems/stabilizers/instability_index.py": [NEW, STAB],
+    "ftismc_drake/systems/stabilizers/variable_admittance.py": [NEW, STAB, STUDY],
+    "ftismc_drake/systems/stabilizers/anti_windup.py": [NEW, STUDY],
+    "ftismc_drake/systems/torque_rate_limiter.py": [NEW, RATE, f"{ROBOT}::test_station_torque_measured_is_rate_limited_from_the_gravity_hold"],
+    "ftismc_drake/runs/certificate.py": [NEW, STAB],
+    "ftismc_drake/station/hardware.py": [NEW, ROBOT],
+    "ftismc_drake/runs/robot.py": [NEW, ROBOT],
+    "ftismc_drake/systems/contact.py": [NEW, "tests/test_contact.py"],
+    "ftismc_drake/runs/contact.py": [NEW, "tests/test_contact.py"],
+    "ftismc_drake/systems/sensing/fixed_time_observer.py": [NEW, "tests/test_fixed_time_observer.py"],
+    "ftismc_drake/systems/sensing/external_torque.py": [NEW, ROBOT],
+})
+
 EXCLUDED_OPERATORS = re.compile(
     r"_(RShift|LShift|BitOr|BitAnd|BitXor|FloorDiv|Mod|Is|IsNot|Invert|Not)$|BinaryOperator_Bit|RemoveDecorator"
 )
