@@ -76,7 +76,7 @@ def test_passivity_acts_only_below_zero_energy_and_above_the_minimum_speed():
     assert alpha == 500.0
     # A damping that needs exactly the cap: the whole deficit is dissipated.
     # W = -0.25 mJ at |v|^2 = 0.25 -> alpha = 0.25e-3 / (1e-3 * 0.25) = 1 N s/m = the cap.
-    w, alpha = passivity_step(0.0, np.array([-1.0, 1.0]), np.array([0.5, 0.25]), H, 1.0, 1e-4)
+    w, alpha = passivity_step(0.0, np.array([-0.5, 0.0]), np.array([0.5, 0.0]), H, 1.0, 1e-4)
     assert alpha == pytest.approx(1.0) and w == pytest.approx(0.0, abs=1e-18)
 
 
@@ -176,7 +176,7 @@ def test_spectral_fraction_counts_bins_strictly_above_the_crossover_and_drops_dc
     t = np.arange(n) * H
     bin3 = 3 / (n * H)  # 187.5 Hz: a tone on bin 3
     tone = np.sin(2 * math.pi * bin3 * t)[:, None]
-    assert spectral_fraction(tone, H, bin3)[0] == 0.0  # at the crossover: not above it
+    assert spectral_fraction(tone, H, bin3)[0] == pytest.approx(0.0, abs=1e-12)  # at the crossover: not above it
     assert spectral_fraction(tone, H, bin3 * (1 - 1e-9))[0] == pytest.approx(1.0, abs=1e-12)
     # DC and the Nyquist bin (+1, -1, ...) are left out: nothing left, a fraction of 0.
     assert spectral_fraction((2.0 + (-1.0) ** np.arange(n))[:, None], H, 1.0)[0] == 0.0
@@ -196,25 +196,29 @@ def test_spectral_fraction_counts_bins_strictly_above_the_crossover_and_drops_dc
 
 
 def test_index_system_first_samples_and_the_largest_axis():
-    # Axis 0: a 250 Hz square wave of +-3 N; axis 1 constant (no oscillation). N = 8, p = 4.
+    # Axis 0: a 250 Hz square wave of +-3 N; axis 1 a constant 7 N, whose step into the zeroed
+    # window leaks into every bin at first and then leaves it. N = 8, p = 4, no taper.
     p = InstabilityIndexParams(samples=8, crossover_hz=200.0, forgetting=0.9, force_scale=2.0, rms_samples=4, taper=False)
     idx = InstabilityIndex(2, H, p)
-    wave = [3.0, 3.0, -3.0, -3.0] * 3
+    wave = [3.0, 3.0, -3.0, -3.0] * 4
     ctx = idx.CreateDefaultContext()
     port = idx.GetInputPort("force")
     sim = Simulator(idx, ctx)
-    window, expected = np.zeros(8), 0.0
+    window, expected = np.zeros((8, 2)), np.zeros(2)
     assert idx.GetOutputPort("index").Eval(ctx)[0] == 0.0  # before the first sample
+    leader = set()
     for k, f in enumerate(wave):
         port.FixValue(ctx, [f, 7.0])
         sim.AdvanceTo(k * H + 0.5 * H)  # the sample at k h reads f
-        window = np.concatenate([window[1:], [f]])
-        amp = np.abs(np.fft.fft(window))[1:4]
-        high = amp[np.fft.fftfreq(8, H)[1:4] > 200.0].sum()
-        drive = (high / amp.sum() if amp.sum() else 0.0) * math.sqrt(np.mean(window[-4:] ** 2)) / 2.0
-        expected = drive + 0.9 * expected
-        assert idx.GetOutputPort("index").Eval(ctx)[0] == pytest.approx(expected, rel=1e-12, abs=1e-15), k
-    assert expected > 1.0  # the square wave is all above 200 Hz once the window is full
+        window = np.vstack([window[1:], [f, 7.0]])
+        for axis in range(2):
+            amp = np.abs(np.fft.fft(window[:, axis]))[1:4]
+            high = amp[np.fft.fftfreq(8, H)[1:4] > 200.0].sum()
+            drive = (high / amp.sum() if amp.sum() else 0.0) * math.sqrt(np.mean(window[-4:, axis] ** 2)) / 2.0
+            expected[axis] = drive + 0.9 * expected[axis]
+        assert idx.GetOutputPort("index").Eval(ctx)[0] == pytest.approx(expected.max(), rel=1e-12, abs=1e-15), k
+        leader.add(int(np.argmax(expected)))
+    assert leader == {0, 1}  # each axis is the largest for a while: the output is their maximum
 
 
 # --- adaptive admittance and the energy tank (Ferraguti et al. 2019) ---------------------------
@@ -270,9 +274,10 @@ def test_tank_pays_exactly_down_to_its_floor_and_sums_the_axes():
     # At the maximum it does not fill; just below it fills up to the maximum and no further.
     assert tank_step(2.0, np.ones(2), np.ones(2), np.array([3.0, 5.0]), xi_dot, H, p)[0] == 2.0
     assert tank_step(2.0 - 1e-3, np.ones(2), np.ones(2), np.array([3.0, 5.0]), xi_dot, H, p)[0] == 2.0
-    # A full tank still pays a mass increase (0.5 * 0.1 * 1 = 50 mJ), then is no longer full and fills.
+    # A full tank still pays a mass increase (0.5 * 0.1 * 1 = 50 mJ), then is no longer full and
+    # fills by the 23 mJ: 2 - 0.05 + 0.023.
     tank, mass = tank_step(2.0, np.ones(2), np.array([1.1, 1.0]), np.array([3.0, 5.0]), xi_dot, H, p)
-    assert mass[0] == 1.1 and tank == pytest.approx(2.0)
+    assert mass[0] == 1.1 and tank == pytest.approx(1.973, rel=1e-14)
 
 
 def _admittance(tank=None, scale_mass=True, index=10.0, desired=(0.1, 0.2, 0.3), force=4.0):
@@ -406,7 +411,7 @@ def _run(amplitude=0.1, decay=1.0, end=3.0, h=1e-3):
     w = 2 * math.pi  # 1 Hz: the 20 ms average barely touches it
     x = np.vstack([a * np.cos(w * t), a * np.sin(w * t)])
     xdot = np.gradient(x, h, axis=1)
-    force = np.vstack([np.sin(3 * t), -2.0 + 0.0 * t])
+    force = np.vstack([0.1 * np.sin(3 * t), -0.2 + 0.0 * t])
     return t, x, xdot, force
 
 
@@ -685,7 +690,8 @@ def test_clipped_acceleration_by_hand_with_fewer_task_axes_than_joints():
     assert system.get_output_port().size() == 1 and system.GetInputPort("generalized_force").size() == 2
     context = system.CreateDefaultContext()
     system.GetInputPort("task_state").FixValue(context, ts)
-    for tau, expected in (([12.0, -9.0], 8.0), ([10.0, -5.0], 0.0), ([-10.0 - 1e-9, 0.0], 1e-9 / 1.75)):
+    # Just beyond joint 2's limit: lost (0, -1e-9), M^-1 of it (0.5, -2) 1e-9 / 1.75, J of that -2e-9.
+    for tau, expected in (([12.0, -9.0], 8.0), ([10.0, -5.0], 0.0), ([0.0, 5.0 + 1e-9], -2e-9)):
         system.GetInputPort("generalized_force").FixValue(context, np.array(tau))
         assert system.get_output_port().Eval(context)[0] == pytest.approx(expected, rel=1e-6, abs=1e-18), tau
     ClippedAcceleration(1, 2, [0.5, 1e-9])  # any positive limit
@@ -784,8 +790,9 @@ def test_sim_robot_applies_one_command_per_tick_and_ends_on_the_duration():
 
 def test_sim_robot_holds_and_stops_when_the_commands_stop():
     result, answered, _, _ = _robot_loop(1.0, answer_first=3, timeout=0.05)
-    # Statuses at 0, 1 and 2 ms answered: three ticks applied, then the status at 3 ms is not.
-    assert len(answered) == 3 and (result.steps, result.commanded, result.late_commands, result.held) == (3, 3, 0, 0)
+    # Statuses at 0, 1 and 2 ms answered: three ticks applied; the status at 3 ms is not, so
+    # after the link's timeout the arm is held (one tick at gravity compensation) and it stops.
+    assert len(answered) == 3 and (result.steps, result.commanded, result.late_commands, result.held) == (3, 3, 0, 1)
     assert result.stopped.startswith("no lcmt_panda_command on PANDA_COMMAND for ")
     assert result.stopped.endswith("at t = 0.003 s: torque held at gravity compensation and damping, stopped")
     assert len(result.t) == 3

@@ -64,8 +64,8 @@ def spectral_fraction(window: np.ndarray, period: float, crossover_hz: float, ta
     n = window.shape[0]
     if taper:
         window = window * np.hanning(n)[:, None]
-    amplitude = np.abs(np.fft.fft(window, axis=0))[1: n // 2]
-    freq = np.fft.fftfreq(n, d=period)[1: n // 2]
+    amplitude = np.abs(np.fft.fft(window, axis=0))[1: (n + 1) // 2]  # an odd N has no Nyquist bin to drop
+    freq = np.fft.fftfreq(n, d=period)[1: (n + 1) // 2]
     total = amplitude.sum(axis=0)
     high = amplitude[freq > crossover_hz].sum(axis=0)
     return np.divide(high, total, out=np.zeros_like(total), where=total > 0)
