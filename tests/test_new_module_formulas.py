@@ -586,11 +586,11 @@ def test_fixed_time_observer_ports_and_checks_on_both_sides():
 
 # --- the table contact (systems/contact.py, runs/contact.py) ------------------------------------
 
-def _contact_scene(tool_first: bool, k=1e4, depth=1e-3, other_depth=3e-3):
+def _contact_scene(order=("box", "tool", "other"), k=1e4, depth=1e-3, other_depth=3e-3):
     """A free sphere (the tool, radius 10 mm) resting `depth` into a box whose top is z = 0, and
     another free sphere `other_depth` into it at x = 1 m, compliant point contact of stiffness
-    k (2 k a side, in series). `tool_first`: register the tool's geometry before the box's (the
-    pair's A and B bodies swap)."""
+    k (2 k a side, in series). `order`: the order the three geometries are registered in (it
+    decides which body of a pair is A and which pair comes first in the results)."""
     from pydrake.geometry import AddContactMaterial, Box, ProximityProperties, SceneGraph, Sphere
     from pydrake.math import RigidTransform
     from pydrake.multibody.plant import AddMultibodyPlant, ContactModel, CoulombFriction, MultibodyPlantConfig
@@ -606,15 +606,11 @@ def _contact_scene(tool_first: bool, k=1e4, depth=1e-3, other_depth=3e-3):
     inertia = SpatialInertia.SolidSphereWithMass(0.1, 0.01)
     tool, other = plant.AddRigidBody("tool", inertia), plant.AddRigidBody("other", inertia)
 
-    def box():
-        plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform([0.0, 0.0, -0.5]), Box(4.0, 4.0, 1.0), "box", props)
-
-    if not tool_first:
-        box()
-    plant.RegisterCollisionGeometry(tool, RigidTransform(), Sphere(0.01), "tool", props)
-    if tool_first:
-        box()
-    plant.RegisterCollisionGeometry(other, RigidTransform(), Sphere(0.01), "other", props)
+    shapes = {"box": (plant.world_body(), RigidTransform([0.0, 0.0, -0.5]), Box(4.0, 4.0, 1.0)),
+              "tool": (tool, RigidTransform(), Sphere(0.01)), "other": (other, RigidTransform(), Sphere(0.01))}
+    for name in order:
+        body, pose, shape = shapes[name]
+        plant.RegisterCollisionGeometry(body, pose, shape, name, props)
     plant.Finalize()
     reader = builder.AddSystem(ContactForceReader(tool.index()))
     builder.Connect(plant.get_contact_results_output_port(), reader.get_input_port())
@@ -624,21 +620,23 @@ def _contact_scene(tool_first: bool, k=1e4, depth=1e-3, other_depth=3e-3):
     plant.SetFreeBodyPose(pc, tool, RigidTransform([0.0, 0.0, 0.01 - depth]))
     plant.SetFreeBodyPose(pc, other, RigidTransform([1.0, 0.0, 0.01 - other_depth]))
     results = plant.get_contact_results_output_port().Eval(pc)
-    tool_is_a = any(results.point_pair_contact_info(i).bodyA_index() == tool.index()
-                    for i in range(results.num_point_pair_contacts()))
-    return reader.get_output_port().Eval(reader.GetMyContextFromRoot(ctx)), tool_is_a, results.num_point_pair_contacts()
+    infos = [results.point_pair_contact_info(i) for i in range(results.num_point_pair_contacts())]
+    tool_is_a = any(info.bodyA_index() == tool.index() for info in infos)
+    other_first = bool(infos) and tool.index() not in (infos[0].bodyA_index(), infos[0].bodyB_index())
+    return reader.get_output_port().Eval(reader.GetMyContextFromRoot(ctx)), (tool_is_a, other_first), len(infos)
 
 
 def test_contact_reader_is_the_tables_push_on_the_tool_whichever_body_is_a():
     # At rest 1 mm deep at k = 1e4 N/m: 10 N up on the tool; the other sphere (3 mm deep) is not counted.
-    sides = set()
-    for tool_first in (True, False):
-        out, tool_is_a, pairs = _contact_scene(tool_first)
-        sides.add(tool_is_a)
+    seen = set()
+    for order in (("box", "tool", "other"), ("tool", "box", "other"), ("other", "box", "tool"), ("other", "tool", "box")):
+        out, (tool_is_a, other_first), pairs = _contact_scene(order)
+        seen |= {("tool is A", tool_is_a), ("other first", other_first)}
         assert pairs == 2
-        np.testing.assert_allclose(out, [0.0, 0.0, 10.0, 1e-3], rtol=1e-9, atol=1e-12)
-    assert sides == {True, False}  # both branches of the reader ran
-    out, _, pairs = _contact_scene(True, depth=-1e-3)  # the tool 1 mm above the top: only the other touches
+        np.testing.assert_allclose(out, [0.0, 0.0, 10.0, 1e-3], rtol=1e-9, atol=1e-12, err_msg=str(order))
+    # both branches of the reader ran, and a pair without the tool came before the tool's
+    assert {("tool is A", True), ("tool is A", False), ("other first", True)} <= seen
+    out, _, pairs = _contact_scene(depth=-1e-3)  # the tool 1 mm above the top: only the other touches
     assert pairs == 1 and out.tolist() == [0.0, 0.0, 0.0, 0.0]
 
 
