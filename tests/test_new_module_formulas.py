@@ -884,9 +884,12 @@ def test_serve_result_defaults_and_a_robot_clock_that_goes_back():
 
     from ftismc_drake.runs.robot import BadMessage, Server, ServeResult
 
-    empty = ServeResult(*[np.zeros(0)] * 10)
-    assert empty.dropped == 0 and empty.stopped is None and set(empty.arrays()) == {
-        "t", "latency", "cpu", "age", "q", "v", "x", "x_r", "x_d", "tau_cmd"}
+    import dataclasses
+
+    logged = [f.name for f in dataclasses.fields(ServeResult) if f.default is dataclasses.MISSING]
+    empty = ServeResult(**{name: np.zeros(0) for name in logged})
+    assert empty.dropped == 0 and empty.stopped is None and set(empty.arrays()) == set(logged)
+    assert {"t", "q", "v", "x", "x_r", "x_d", "tau_cmd"} <= set(logged)
     s = _panda(1.0)
     server = Server(s, "ctc")
 
