@@ -114,15 +114,7 @@ class FixedTimeForceObserver(LeafSystem, ArmMomentumModel):
         self._state = self.DeclareVectorInputPort("plant_state", 2 * n)
         self._tau = self.DeclareVectorInputPort("generalized_force", n)
         self._known = self.DeclareVectorInputPort("known_torque", n) if with_known_torque else None
-        d = task.dim
-        self._discrete = self.DeclareDiscreteState(2 * n + d + 1)
-        # Offset 0, the controller's sample times (see MomentumObserver).
-        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._sample)
-        self.DeclareInitializationDiscreteUpdateEvent(self._start_sampled)
-        ticket = {self.discrete_state_ticket(self._discrete)}
-        held = lambda lo, hi: lambda c, o: o.SetFromVector(c.get_discrete_state(self._discrete).value()[lo:hi])  # noqa: E731
-        self.DeclareVectorOutputPort("residual", n, held(n, 2 * n), prerequisites_of_calc=ticket)
-        self.DeclareVectorOutputPort("force_estimate", d, held(2 * n, 2 * n + d), prerequisites_of_calc=ticket)
+        self._declare_sampled(n, task.dim)
 
     def _sample(self, context: Context, discrete_state: DiscreteValues) -> None:
         n = self._n

@@ -54,6 +54,26 @@ class ArmMomentumModel:
         """f_hat = pinv(J^T) r, N."""
         return np.linalg.pinv(self._kin.jacobian(q).T) @ r
 
+    def _declare_sampled(self, n: int, d: int, sample_first: bool = False) -> None:
+        """A sampled observer's state [z; r; f_hat; t of the last sample], its events and its two
+        held outputs, `residual` (n) and `force_estimate` (d). The subclass defines `_sample`
+        (a discrete update) and, for `sample_first`, `_sample_first` (an unrestricted update,
+        which Drake runs before the discrete updates of the same instant)."""
+        self._discrete = self.DeclareDiscreteState(2 * n + d + 1)
+        # Offset 0, as the controller's samples: event times computed from another offset
+        # can differ from them by a rounding error, and a torque that changes exactly at
+        # the sample would then be read on the wrong side of the change. The sample at
+        # the start time integrates nothing (no period has ended; see `_sample`).
+        if sample_first:
+            self.DeclarePeriodicUnrestrictedUpdateEvent(self.period, 0.0, self._sample_first)
+        else:
+            self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._sample)
+        self.DeclareInitializationDiscreteUpdateEvent(self._start_sampled)
+        ticket = {self.discrete_state_ticket(self._discrete)}
+        held = lambda lo, hi: lambda c, o: o.SetFromVector(c.get_discrete_state(self._discrete).value()[lo:hi])  # noqa: E731
+        self.DeclareVectorOutputPort("residual", n, held(n, 2 * n), prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort("force_estimate", d, held(2 * n, 2 * n + d), prerequisites_of_calc=ticket)
+
     def _start_sampled(self, context: Context, discrete_state: DiscreteValues) -> None:
         """A sampled observer's state at initialization: [p(0) = M(q0) v0; zeros; t0] (its
         subclass reads the measured state from the `_state` port)."""
@@ -118,20 +138,7 @@ class MomentumObserver(LeafSystem, ArmMomentumModel):
         self._known = self.DeclareVectorInputPort("known_torque", n) if with_known_torque else None
         d = task.dim
         if self.period > 0:
-            self._discrete = self.DeclareDiscreteState(2 * n + d + 1)  # [z; r; f_hat; t of the last sample]
-            # Offset 0, as the controller's samples: event times computed from another offset
-            # can differ from them by a rounding error, and a torque that changes exactly at
-            # the sample would then be read on the wrong side of the change. The sample at
-            # the start time integrates nothing (no period has ended; see `_sample`).
-            if sample_first:
-                self.DeclarePeriodicUnrestrictedUpdateEvent(self.period, 0.0, self._sample_first)
-            else:
-                self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._sample)
-            self.DeclareInitializationDiscreteUpdateEvent(self._start_sampled)
-            ticket = {self.discrete_state_ticket(self._discrete)}
-            held = lambda lo, hi: lambda c, o: o.SetFromVector(c.get_discrete_state(self._discrete).value()[lo:hi])  # noqa: E731
-            self.DeclareVectorOutputPort("residual", n, held(n, 2 * n), prerequisites_of_calc=ticket)
-            self.DeclareVectorOutputPort("force_estimate", d, held(2 * n, 2 * n + d), prerequisites_of_calc=ticket)
+            self._declare_sampled(n, d, sample_first)
             return
         self.DeclareContinuousState(n)
         prerequisites = {self.xc_ticket(), self._state.ticket()}
