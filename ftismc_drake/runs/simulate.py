@@ -147,8 +147,9 @@ def run_certificate(scenario: Scenario, built: BuiltDiagram, logs: RunLog, durat
     # motion of the coupled loop (the map's cells have a fixed path: the same numbers).
     t, x_d = logs["t"], logs["x_d"]
     xdot_d = np.gradient(x_d, t, axis=1) if t.size > 2 else np.zeros_like(x_d)
-    return certificate(t, logs["x"] - x_d, task_velocity(built, logs) - xdot_d, logs["f_e"], completed, duration,
-                       scenario.metrics.certificate, tank, power_velocity=task_velocity(built, logs))
+    xdot = task_velocity(built, logs)
+    return certificate(t, logs["x"] - x_d, xdot - xdot_d, logs["f_e"], completed, duration,
+                       scenario.metrics.certificate, tank, power_velocity=xdot)
 
 
 def finite_prefix(logs: RunLog) -> RunLog:

@@ -46,9 +46,9 @@ def _model_terms(built: BuiltDiagram, logs: RunLog, idx: np.ndarray, terms: np.n
         m = unpack_model_terms(terms[:, idx], d, n)
         J, Xi = np.ascontiguousarray(m["J"]), np.ascontiguousarray(m["Xi"])
         Jdot_v, Gamma = np.ascontiguousarray(m["Jdot_v"]), np.ascontiguousarray(m["Gamma"])
-        JMinv = np.empty((idx.size, d, n))
-        for col in range(idx.size):
-            JMinv[col] = np.linalg.solve(m["M"][col], J[col].T).T  # J M^-1 (M symmetric)
+        # J M^-1 (M symmetric), every sample in one call: numpy's stacked solve runs the same
+        # LAPACK gesv per matrix as a call per sample, so the digits are the same.
+        JMinv = np.linalg.solve(m["M"], J.transpose(0, 2, 1)).transpose(0, 2, 1)
     else:
         model = TaskKinematics(built.model_plant, built.task)
         qv = np.vstack([logs["q"], logs["v"]])[:, idx]
