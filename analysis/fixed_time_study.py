@@ -43,77 +43,17 @@ from pathlib import Path
 import numpy as np
 
 from ftismc_drake.arms.plant import make_model_plant
-from ftismc_drake.station.diagram import desired_trajectory, task_selection
-from ftismc_drake.station.preflight import arm_reach
+from ftismc_drake.station.diagram import task_selection
 from ftismc_drake.systems.controllers.surfaces import make_surface
 from ftismc_drake.systems.controllers import LAYERS, split_name
 from ftismc_drake.runs.io import atomic_write_text, save_figure, write_json
 from ftismc_drake.runs.metrics import settling_time
 from ftismc_drake.runs.parallel import run_jobs
-from ftismc_drake.systems.task_space import smallest_singular_value
-from ftismc_drake.station.scenario import Scenario, apply_overrides, dump_scenario, load_scenario
-from ftismc_drake.systems.task_space import AXIS_INDEX, TaskKinematics
+from ftismc_drake.station.scenario import Scenario, dump_scenario, load_scenario
+from ftismc_drake.systems.task_space import TaskKinematics
 from ftismc_drake.util.formatting import csv_text, first_line
-
-
-def study_scenario(base: Scenario, duration: float) -> Scenario:
-    """The paper's scenario without the human push, with the task origin pinned."""
-    plant = make_model_plant(base.arm.model)
-    origin = [float(v) for v in task_selection(base, plant).origin]
-    overrides = (f"duration: {duration!r}\n"
-                 f"human: {{amplitudes: {[0.0] * base.task_dim}}}\n"
-                 f"arm: {{task_origin: {origin}}}\n")
-    return apply_overrides(base, overrides, source="the fixed-time study")
-
-
-def initial_conditions(scenario: Scenario, n: int, min_singular: float, seed: int = 7) -> list[dict]:
-    """n reachable, nonsingular (q0, v0) with |e0| log-spaced from 1e-3 m to the arm's reach."""
-    from pydrake.multibody.inverse_kinematics import InverseKinematics
-    from pydrake.solvers import Solve
-
-    plant = make_model_plant(scenario.arm.model)
-    task = task_selection(scenario, plant)
-    kin = TaskKinematics(plant, task)
-    q_paper = np.asarray(scenario.arm.q0, dtype=float)
-    ref0 = desired_trajectory(scenario).evaluate(0.0)
-    d = task.dim
-    x_r0, xdot_r0 = ref0[:d], ref0[d : 2 * d]
-    _, reach = arm_reach(kin, q_paper)  # the sum of the link lengths
-    frame = plant.GetFrameByName(task.frame)
-    rows = [AXIS_INDEX[a] for a in task.axes]  # world axes of the task coordinates
-    rng = np.random.default_rng(seed)
-    out = []
-    for norm in np.logspace(-3, np.log10(reach), n):
-        for attempt in range(200):
-            direction = rng.normal(size=d)
-            direction /= np.linalg.norm(direction)
-            target = x_r0 + norm * direction
-            lower, upper = np.full(3, -np.inf), np.full(3, np.inf)
-            lower[rows] = upper[rows] = target + np.asarray(task.origin)
-            ik = InverseKinematics(plant)
-            ik.AddPositionConstraint(frame, np.asarray(task.point), plant.world_frame(), lower, upper)
-            prog = ik.get_mutable_prog()
-            prog.AddQuadraticErrorCost(np.eye(q_paper.size), q_paper, ik.q())
-            prog.SetInitialGuess(ik.q(), q_paper)
-            result = Solve(prog)
-            if not result.is_success():
-                continue
-            q0 = result.GetSolution(ik.q())
-            if np.linalg.norm(kin.position(q0) - target) > 1e-6:  # SNOPT feasibility tolerance
-                continue
-            J = kin.jacobian(q0)
-            if smallest_singular_value(J) < min_singular:
-                continue
-            speed = 10 ** rng.uniform(-3, 0)
-            w = rng.normal(size=d)
-            xdot0 = xdot_r0 + speed * w / np.linalg.norm(w)
-            v0 = np.linalg.lstsq(J, xdot0, rcond=None)[0]
-            out.append({"target_norm": float(norm), "attempts": attempt + 1,
-                        "q0": [float(v) for v in q0], "v0": [float(v) for v in v0]})
-            break
-        else:
-            raise RuntimeError(f"no reachable nonsingular start at |e0| = {norm:.3g} m")
-    return out
+# The starts, the study scenario and the bounds are `ftismc reaching`'s (studies/reaching.py).
+from ftismc_drake.studies.reaching import bounds_of, initial_conditions, study_scenario
 
 
 def run_one(scenario_yaml: str, controller: str, q0: list[float], v0: list[float], band: float,
@@ -155,14 +95,6 @@ def run_one(scenario_yaml: str, controller: str, q0: list[float], v0: list[float
         max_abs_tau=float(np.max(np.abs(logs["tau"]))),
     )
     return row
-
-
-def bounds_of(scenario: Scenario) -> dict:
-    g, N = scenario.gains, scenario.task_dim
-    T_n, T_r = g.bsp.settling_bound(), g.reaching.reaching_bound(N)
-    T_s1, T_s2 = g.surface.fixed_time_bound(), g.surface.nonsingular_bound()
-    return {"T_n": T_n, "T_r": T_r, "T_s1": T_s1, "T_s2": T_s2,
-            "theorem1": T_s1 + T_r + T_n, "theorem2": T_s2 + T_r + T_n}
 
 
 COLUMNS = ("ic", "controller", "target_norm", "e0_norm", "edot0_norm", "settling_e", "settling_s",

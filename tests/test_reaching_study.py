@@ -1,16 +1,12 @@
-"""analysis/fixed_time_reaching.py's case generator and verdicts: the pulses it draws lie in
+"""`ftismc reaching`'s case generator (studies/reaching.py) and verdicts: the pulses it draws lie in
 the stated ranges, and a bound is met at equality, missed just beyond it, and judged only on
 the cases in which Assumption 1 holds after t0."""
-
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.stats import kstest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "analysis"))
-import fixed_time_reaching as study  # noqa: E402
+from ftismc_drake.studies import reaching as study
 
 
 def test_pulse_cases_lie_in_the_documented_ranges_and_are_seeded():

@@ -37,6 +37,14 @@ COMMANDS = {
              "one command per status (docs/robot.md)",
     "sim-robot": "a simulated Panda over LCM: publishes lcmt_panda_status at 1 kHz in real time and applies the "
                  "lcmt_panda_command it receives, in place of drake-franka-driver (docs/robot.md)",
+    "limits": "the controllers of one or more scenarios against the arm's joint limits (torque, rate, "
+              "velocity, position), per switching kind; resumable (docs/arms.md)",
+    "mismatch": "tracking error against model mismatch (payload, mass, length, friction) on a scenario; "
+                "resumable (docs/arms.md)",
+    "sensing": "every controller with each force-sensing mode (truth, sensor, observer): tracking and "
+               "compliance error; resumable (docs/sensing.md)",
+    "reaching": "the fixed-time claims where sigma is off zero: a reaching phase from random starts and "
+                "torque pulses beyond rho, against the theorems' bounds; resumable (docs/reproduction.md)",
     "stability": "the coupled-stability map of a scenario (human stiffness x admittance x sensing x "
                  "stabilizer), resumable, with each run's certificate",
 }

@@ -8,7 +8,7 @@ from pathlib import Path
 from ftismc_drake.runs.robot import LinkConfig
 from ftismc_drake.station.hardware import COMMAND_CHANNEL, STATUS_CHANNEL
 from ftismc_drake.station.scenario import SCENARIOS_DIR, Scenario, load_scenario
-from ftismc_drake.systems.controllers import CONTROLLER_NAMES, LAYERS, NOMINALS
+from ftismc_drake.systems.controllers import CONTROLLER_NAMES, LAYERS, NOMINALS, check_name
 from ftismc_drake.util.validation import ConfigError
 
 SCENARIO_HELP = "scenario YAML (default: the paper's, ftismc_drake/scenarios/paper.yaml)"
@@ -30,6 +30,21 @@ def controllers_help() -> str:
             f"{', '.join(LAYERS)}; one of: {', '.join(CONTROLLER_NAMES)}; or your own factory as "
             "module.path:factory (a module on PYTHONPATH) or path/to/file.py:factory "
             "(diagrams/custom_nominal.py)")
+
+
+def controller_list(text: str, option: str, allow_empty: bool = False) -> list[str]:
+    """The registered controllers of a comma-separated option, or a ConfigError naming `option`."""
+    names = [check_name(n.strip(), option) for n in text.split(",") if n.strip()]
+    if not names and not allow_empty:
+        raise ConfigError(option, "names no controller")
+    return names
+
+
+def positive_workers(workers: int | None) -> int | None:
+    """--workers, checked: None (one per core) or >= 1."""
+    if workers is not None and workers < 1:
+        raise ConfigError("--workers", f"must be >= 1, got {workers}")
+    return workers
 
 
 def duration_help(what: str) -> str:

@@ -21,7 +21,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--step", type=float, default=RHO_STEP,
                         help=f"rho is rounded up to a multiple of this, m/s^2 (default {RHO_STEP:g})")
     add_out_argument(parser, "folder", default=None,
-                     help="folder for tune.yaml (the snippet) and tune.json (default: results/<scenario name>/tune)")
+                     help="folder for tune.yaml (the snippet), tune.json and its two runs (OUT/runs/: a rerun reuses them) "
+                          "(default: results/<scenario name>/tune)")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -29,8 +30,9 @@ def main(args: argparse.Namespace) -> int:
     if not args.margin > 0 or not args.step > 0:
         raise ValueError(f"--margin and --step must be > 0, got {args.margin} and {args.step}")
     scenario = scenario_from_args(args)
-    result = tune(scenario, controller, margin=args.margin, step=args.step, progress=lambda line: print(line, flush=True))
     out = Path(args.out or Path("results") / scenario.name / "tune")
+    result = tune(scenario, controller, margin=args.margin, step=args.step, progress=lambda line: print(line, flush=True),
+                  runs=out / "runs")
     for line in result.lines():
         print(line)
     snippet = result.yaml()

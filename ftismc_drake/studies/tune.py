@@ -19,13 +19,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 import numpy as np
 
 from ftismc_drake.arms.plant import make_model_plant
 from ftismc_drake.runs.simulate import simulate
+from ftismc_drake.runs.store import Run, run_all
 from ftismc_drake.station.diagram import desired_trajectory, task_selection
-from ftismc_drake.station.scenario import Scenario, apply_overrides
+from ftismc_drake.station.scenario import Scenario, apply_overrides, dump_scenario
 from ftismc_drake.systems.task_space import TaskKinematics
 from ftismc_drake.util.formatting import vector_text
 
@@ -153,20 +155,31 @@ def _with(scenario: Scenario, v0: np.ndarray | None, rho: float | None = None) -
     return apply_overrides(scenario, text)
 
 
+def _summary(scenario: Scenario, controller: str, runs: Path | None, name: str, progress) -> dict:
+    """The run's summary: simulated, or through the run store in runs/<name>/ (summary only),
+    reused while current."""
+    if runs is None:
+        return simulate(scenario, controller).summary
+    saved = run_all([Run(dump_scenario(scenario), controller, Path(runs) / name, keep_log=False)], workers=1,
+                    say=progress, label=lambda _run: f"{name} run")
+    return saved[0].summary
+
+
 def tune(scenario: Scenario, controller: str = "ftismc_bsp", *, margin: float = RHO_MARGIN,
-         step: float = RHO_STEP, progress=lambda _line: None) -> Tuning:
+         step: float = RHO_STEP, progress=lambda _line: None, runs: Path | None = None) -> Tuning:
     """Measures Psi along `scenario` with `controller` and the proposed v0, proposes rho, and
-    checks the proposal in a second run (module docstring). Raises RuntimeError when the
-    measuring run fails, since its Psi would not cover the scenario."""
+    checks the proposal in a second run (module docstring); with `runs`, both runs go through
+    the run store there (runs/measure/, runs/check/), so a rerun reuses them. Raises
+    RuntimeError when the measuring run fails, since its Psi would not cover the scenario."""
     v0 = propose_v0(scenario)
     progress(f"measuring max|Psi|: {controller} on {scenario.name}, {scenario.duration:g} s")
-    measured = simulate(_with(scenario, v0), controller).summary
+    measured = _summary(_with(scenario, v0), controller, runs, "measure", progress)
     if measured["status"] != "ok":
         raise RuntimeError(f"the measuring run of {controller} on {scenario.name} failed: {measured['failure']}")
     psi = measured["max_abs_psi"]
     rho = propose_rho(max(psi), margin, step)
     progress(f"checking rho {rho:g} against the limits: {controller}, {scenario.duration:g} s")
-    checked = simulate(_with(scenario, v0, rho), controller).summary
+    checked = _summary(_with(scenario, v0, rho), controller, runs, "check", progress)
     return Tuning(
         scenario=scenario.name, controller=controller, duration=float(scenario.duration),
         v0=None if v0 is None else [float(v) for v in v0], v0_scenario=[float(v) for v in scenario.arm.v0],
