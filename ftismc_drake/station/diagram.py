@@ -343,6 +343,7 @@ def controller_spec(scenario: Scenario, model_plant: MultibodyPlant) -> Controll
         gains=effective_gains(scenario),
         capture_s0=scenario.control.capture_s0,
         anti_windup_limit=anti_windup_limit(scenario, model_plant),
+        **anti_windup_rate(scenario, model_plant),
     )
 
 
@@ -355,6 +356,21 @@ def anti_windup_limit(scenario: Scenario, model_plant: MultibodyPlant) -> tuple[
     if not all(np.isfinite(limit)):
         raise ConfigError("control.anti_windup", "needs a finite torque limit on every joint (arm.torque_limit or the model's)")
     return tuple(limit)
+
+
+def anti_windup_rate(scenario: Scenario, model_plant: MultibodyPlant) -> dict:
+    """With control.anti_windup and arm.torque_rate_limit in discrete mode, the rate limit the
+    ISMC integral also respects and the torque its copy of the limiter starts from: the gravity
+    torque of the controller's model at q0 (the station's limiter starts from the arm's)."""
+    rate = scenario.arm.torque_rate_limit
+    if not (scenario.control.anti_windup and rate and scenario.control.mode == "discrete"):
+        return {}
+    n = model_plant.num_velocities()
+    context = model_plant.CreateDefaultContext()
+    model_plant.SetPositions(context, np.asarray(scenario.arm.q0, dtype=float))
+    hold = -model_plant.CalcGravityGeneralizedForces(context)
+    return {"anti_windup_rate": tuple(float(v) for v in np.broadcast_to(np.asarray(rate, dtype=float), (n,))),
+            "anti_windup_start": tuple(float(v) for v in hold)}
 
 
 def make_scenario_controller(controller: Controller, spec: ControllerSpec) -> Diagram:

@@ -24,7 +24,10 @@ import numpy as np
 
 from ftismc_drake.runs import store
 from ftismc_drake.runs.io import atomic_write_text, save_figure
+from ftismc_drake.arms.plant import make_model_plant
 from ftismc_drake.station.scenario import Scenario, apply_overrides, dump_scenario, load_scenario
+from ftismc_drake.station.station import task_selection
+from ftismc_drake.systems.task_space import TaskKinematics
 from ftismc_drake.systems.stabilizers import STABILIZERS
 from ftismc_drake.util.formatting import csv_text
 from ftismc_drake.util.validation import ConfigError
@@ -110,9 +113,23 @@ def cell_overrides(cell: Cell, d: int, duration: float, human_damping: float = H
     )
 
 
+def start_position(scenario: Scenario) -> list[float]:
+    """x(0) in the task's coordinates: where arm.q0 puts the end effector (zero when
+    arm.task_origin is empty, which measures x from there)."""
+    if not scenario.arm.task_origin:
+        return [0.0] * scenario.task_dim
+    plant = make_model_plant(scenario.arm.model)
+    task = task_selection(scenario, plant)
+    return [float(v) for v in TaskKinematics(plant, task).position(np.asarray(scenario.arm.q0, dtype=float))]
+
+
 def cell_scenario(base: Scenario, cell: Cell, spec: StudySpec) -> Scenario:
     scenario = apply_overrides(base, cell_overrides(cell, base.task_dim, spec.duration, spec.human_damping))
-    scenario.arm.v0 = []  # the arm at rest on a fixed reference
+    # The arm at rest at its reference: with radius 0, x_d is the trajectory's centre, which on
+    # panda.yaml and ur5.yaml is the circle's centre, 0.1 m from where q0 puts the tool (their
+    # circle starts at centre - r e1 = x(0)); the first map's Panda cells jumped there at 2.2 m/s.
+    scenario.trajectory.center = start_position(scenario)
+    scenario.arm.v0 = []
     for text in spec.overrides:
         scenario = apply_overrides(scenario, text)
     scenario.validate()

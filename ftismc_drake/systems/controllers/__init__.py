@@ -133,7 +133,9 @@ def build_controller(
     builder.Connect(u_port, to_torque.GetInputPort("task_force"))
     if layer is not None and layer.HasInputPort("lost_acceleration"):
         clipped = builder.AddNamedSystem(
-            "clipped_acceleration", ClippedAcceleration(d, n, spec.anti_windup_limit))
+            "clipped_acceleration", ClippedAcceleration(
+                d, n, spec.anti_windup_limit, rate_limit=spec.anti_windup_rate or None,
+                period=execution.period if execution.discrete else 0.0, initial=spec.anti_windup_start or None))
         builder.Connect(model.GetOutputPort("task_state"), clipped.GetInputPort("task_state"))
         builder.Connect(to_torque.get_output_port(), clipped.GetInputPort("generalized_force"))
         builder.Connect(clipped.get_output_port(), layer.GetInputPort("lost_acceleration"))

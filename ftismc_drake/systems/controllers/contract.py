@@ -63,6 +63,10 @@ class ControllerSpec:
     anti_windup_limit: the actuators' torque limits, N m per joint, that an ISMC layer's
         integral respects (stabilizers/anti_windup.py; scenario control.anti_windup); empty
         (the paper): the integral ignores clipping.
+    anti_windup_rate: with anti_windup_limit, the robot's torque-rate limit, N m/s per joint
+        (one or n; empty: none), which the integral also respects (libfranka's limitRate).
+    anti_windup_start: the torque the rate limiter starts from, N m per joint (the torque that
+        holds the model still at q0; empty: zero).
     """
 
     model_plant: MultibodyPlant
@@ -72,6 +76,8 @@ class ControllerSpec:
     gains: Gains = field(default_factory=Gains)
     capture_s0: bool = True
     anti_windup_limit: tuple[float, ...] = ()
+    anti_windup_rate: tuple[float, ...] = ()
+    anti_windup_start: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         plant, task = self.model_plant, self.task

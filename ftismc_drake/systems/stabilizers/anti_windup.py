@@ -11,13 +11,21 @@ then asks for ever more torque, which is clipped again (on the Panda, sigma reac
 it", ACC) feeds the shortfall into the integrand, z_dot = rate(e, edot, eddot_nominal + delta),
 so sigma only integrates what the applied torque could have done: sigma_dot = T1 (Xi u_s + Psi)
 as in eq 16 / eq 27 with u_s the part of the switching law that reached the arm.
+
+A robot that also limits the torque's rate (libfranka's limitRate: |tau_k - tau_{k-1}| <= r T,
+systems/torque_rate_limiter.py) takes more away than the clip: on the Panda at rest, eq 35's
+disturbance alone makes ismc_bsp's integral wind up against the 1 N m per sample the limiter
+lets through, and the arm reaches joint 6's velocity limit at 0.12 s (docs/stability.md). With
+`rate_limit`, the controller runs its own copy of that deterministic limiter (the state tau_{k-1},
+the torque sent over the last sample, from `initial`: the torque that holds the model still at
+q0, as the robot's limiter starts) and delta counts what both take away.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, Context, LeafSystem
+from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
 from ftismc_drake.systems.task_space import TaskState
 
@@ -28,20 +36,49 @@ class ClippedAcceleration(LeafSystem):
     Input  `task_state` (abstract `TaskState` of the controller's model: J, M).
     Input  `generalized_force` (n): the commanded tau, N m.
     Output `lost_acceleration` (d), m/s^2 (zero while no joint clips).
+
+    With `rate_limit` (N m/s per joint) and `period` T (s): delta = J M^-1 (clip(tau_k) - tau) with
+    tau_k = clamp(tau, tau_{k-1} - r T, tau_{k-1} + r T), the rate limiter's output; the
+    discrete state tau_{k-1} starts at `initial` (N m) and is updated every T as the robot's
+    limiter is (TorqueRateLimiter).
     """
 
-    def __init__(self, task_dim: int, num_velocities: int, limit):
+    def __init__(self, task_dim: int, num_velocities: int, limit, rate_limit=None, period: float = 0.0,
+                 initial=None):
         super().__init__()
+        n = num_velocities
         self.limit = np.asarray(limit, dtype=float)
-        if self.limit.shape != (num_velocities,) or not np.all(self.limit > 0):
-            raise ValueError(f"ClippedAcceleration.limit: must be {num_velocities} positive torques (N m), got {self.limit.tolist()}")
-        self._ts = self.DeclareAbstractInputPort("task_state", AbstractValue.Make(TaskState.zeros(task_dim, num_velocities)))
-        self._tau = self.DeclareVectorInputPort("generalized_force", num_velocities)
+        if self.limit.shape != (n,) or not np.all(self.limit > 0):
+            raise ValueError(f"ClippedAcceleration.limit: must be {n} positive torques (N m), got {self.limit.tolist()}")
+        self._ts = self.DeclareAbstractInputPort("task_state", AbstractValue.Make(TaskState.zeros(task_dim, n)))
+        self._tau = self.DeclareVectorInputPort("generalized_force", n)
+        self._step = None
+        if rate_limit is not None:
+            rate = np.broadcast_to(np.asarray(rate_limit, dtype=float), (n,))
+            start = np.asarray(initial if initial is not None else np.zeros(n), dtype=float)
+            if not np.all(rate > 0) or not period > 0 or start.shape != (n,):
+                raise ValueError(f"ClippedAcceleration: rate_limit must be > 0 N m/s per joint with period > 0 s and "
+                                 f"{n} initial torques, got {rate.tolist()}, {period}, {start.tolist()}")
+            self._step = rate * period
+            self._last = self.DeclareDiscreteState(start)
+            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         self.DeclareVectorOutputPort("lost_acceleration", task_dim, self._calc)
+
+    def sent(self, context: Context) -> np.ndarray:
+        """The torque the actuators apply this sample: rate-limited (when modelled), then clipped."""
+        tau = self._tau.Eval(context)
+        if self._step is not None:
+            last = context.get_discrete_state(self._last).value()
+            tau = np.clip(tau, last - self._step, last + self._step)
+        return np.clip(tau, -self.limit, self.limit)
+
+    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        tau, last = self._tau.Eval(context), context.get_discrete_state(self._last).value()
+        discrete_state.set_value(self._last, np.clip(tau, last - self._step, last + self._step))
 
     def _calc(self, context: Context, output: BasicVector) -> None:
         tau = self._tau.Eval(context)
-        lost = np.clip(tau, -self.limit, self.limit) - tau
+        lost = self.sent(context) - tau
         if not np.any(lost):
             output.SetFromVector(np.zeros(output.size()))
             return
