@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+from pydrake.systems.analysis import Simulator
 
 from ftismc_drake.cli import main
 from ftismc_drake.station.diagram import build_diagram
@@ -104,3 +105,67 @@ def test_stability_command_writes_the_map_and_resumes(tmp_path, capsys):
 def test_stability_command_bad_input_is_exit_status_2(tmp_path, capsys):
     assert main(["stability", "--stiffness", "3e3,x", "--out", str(tmp_path)]) == 2
     assert "--stiffness" in capsys.readouterr().err
+
+
+def test_clipped_acceleration_with_the_rate_limit_counts_what_the_limiter_takes_away():
+    # r T = 1 N m per sample; limits 10 and 5 N m; the limiter starts from [2, -1] N m.
+    built = build_diagram(load_scenario(), "ctc")
+    ts = built.kinematics.evaluate(np.concatenate([np.asarray(load_scenario().arm.q0, dtype=float), [0.3, -0.2]]))
+    system = ClippedAcceleration(2, 2, [10.0, 5.0], rate_limit=[1000.0], period=1e-3, initial=[2.0, -1.0])
+    simulator = Simulator(system)
+    context = simulator.get_mutable_context()
+    system.GetInputPort("task_state").FixValue(context, ts)
+    port = system.GetInputPort("generalized_force")
+
+    def lost(tau):
+        port.FixValue(context, np.array(tau))
+        return system.get_output_port().Eval(context)
+
+    for tau, taken in (([2.5, -1.5], [0.0, 0.0]),           # within 1 N m of the last torque: passes
+                       ([4.0, -1.5], [-1.0, 0.0])):         # 2 N m up: the limiter sends 3
+        np.testing.assert_allclose(lost(tau), ts.J @ np.linalg.solve(ts.M, np.array(taken)), rtol=1e-12, atol=1e-15)
+    # The sample at t = 0 (command [4, -1.5]): the limiter's state becomes the torque sent, [3, -1.5] ...
+    simulator.AdvanceTo(0.5e-3)
+    np.testing.assert_array_equal(context.get_discrete_state(0).value(), [3.0, -1.5])
+    # ... so 7 N m on joint 2 is sent as -0.5 (rate), and 12 N m on joint 1 as 4 (rate before clip).
+    np.testing.assert_allclose(lost([12.0, 7.0]), ts.J @ np.linalg.solve(ts.M, np.array([4.0 - 12.0, -0.5 - 7.0])),
+                               rtol=1e-12, atol=1e-15)
+    with pytest.raises(ValueError, match="rate_limit"):
+        ClippedAcceleration(2, 2, [10.0, 5.0], rate_limit=[1000.0], period=0.0)
+
+
+def test_anti_windup_takes_the_rate_limit_only_with_one_in_discrete_mode():
+    from ftismc_drake.station.diagram import anti_windup_rate
+    from ftismc_drake.arms.plant import make_model_plant
+
+    panda = load_scenario("panda.yaml")
+    plant = make_model_plant(panda.arm.model)
+    assert anti_windup_rate(panda, plant) == {}  # anti-windup off
+    on = apply_overrides(panda, "{control: {anti_windup: true}}")
+    got = anti_windup_rate(on, plant)
+    assert got["anti_windup_rate"] == (1000.0,) * 7
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, np.asarray(panda.arm.q0))
+    np.testing.assert_allclose(got["anti_windup_start"], -plant.CalcGravityGeneralizedForces(context), rtol=0, atol=0)
+    assert anti_windup_rate(apply_overrides(on, "{arm: {torque_rate_limit: []}}"), plant) == {}
+    assert anti_windup_rate(apply_overrides(on, "{control: {mode: continuous}}"), plant) == {}
+
+
+def test_each_cell_starts_at_rest_at_its_reference():
+    from ftismc_drake.arms.plant import make_model_plant
+    from ftismc_drake.studies.stability import cell_scenario
+
+    cell = Cell("ctc", 3000.0, 20.0, 20.0, "truth", "none")
+    panda = cell_scenario(load_scenario("panda.yaml"), cell, StudySpec())
+    assert panda.trajectory.radius == 0.0 and panda.trajectory.center == [0.0, 0.0, 0.0] and panda.arm.v0 == []
+    assert load_scenario("panda.yaml").trajectory.center == [0.0, -0.1, 0.0]  # what the first map's cells tracked
+    # With a task origin, x(0) is where q0 puts the end effector from it (Drake's own kinematics).
+    base = apply_overrides(load_scenario(), "{arm: {task_origin: [0.1, -0.2]}}")
+    paper = cell_scenario(base, cell, StudySpec())
+    plant = make_model_plant(base.arm.model)
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, np.asarray(base.arm.q0))
+    frame = plant.GetFrameByName(base.arm.ee_frame)
+    world = frame.CalcPoseInWorld(context).translation()
+    np.testing.assert_allclose(paper.trajectory.center, [world[0] - 0.1, world[2] + 0.2], atol=1e-12)
+    assert np.linalg.norm(paper.trajectory.center) > 0.1

@@ -255,3 +255,68 @@ def test_classify_both_sides_of_each_bound(peak, before, last, verdict):
 
 def test_a_failed_run_is_unstable():
     assert classify(False, 0.0, 0.0, 0.0, CertificateConfig()) == "unstable"
+
+
+# --- the lag-aware observer and the lag damping (lag_damping.py) ------------------------------
+
+def test_lag_compensated_observer_adds_the_lag_times_the_force_increment_power():
+    # Hand-worked: f . v = 1.0 W -> h f . v = 1 mJ; lag 0.02 s, f - f_prev = [0.5, -1], v = [2, 0.5]:
+    # 0.02 (1.0 - 0.5) = 0.01 J more; a negative total brings the damping in.
+    f, v = np.array([0.25, 1.0]), np.array([2.0, 0.5])
+    energy, alpha = passivity_step(0.0, f, v, H, 500.0, 0.0, lag=0.02, previous=np.array([-0.25, 2.0]))
+    assert energy == pytest.approx(1e-3 + 0.02 * (0.5 * 2.0 - 1.0 * 0.5)) and alpha == 0.0
+    energy, alpha = passivity_step(0.0, f, v, H, 1e9, 0.0, lag=0.02, previous=np.array([1.25, 2.0]))
+    deficit = 1e-3 + 0.02 * (-1.0 * 2.0 - 1.0 * 0.5)  # -0.049 J
+    assert alpha == pytest.approx(-deficit / (H * 4.25)) and energy == pytest.approx(0.0, abs=1e-15)
+    assert passivity_step(0.0, f, v, H, 500.0, 0.0)[0] == pytest.approx(1e-3)  # lag 0: Hannaford and Ryu's
+
+
+def test_stiffness_estimate_of_a_spring_is_its_stiffness_and_zero_at_rest():
+    from ftismc_drake.systems.stabilizers.lag_damping import LagDampingParams, stiffness_step
+
+    p = LagDampingParams(forgetting_time=0.05, min_speed=0.01)
+    k_h, v = 3000.0, np.array([0.0, 0.2])
+    num = den = 0.0
+    f = np.zeros(2)
+    for _ in range(20):  # a spring f = -K_h x moving at v: every increment -K_h v h
+        f_new = f - k_h * v * H
+        num, den, k = stiffness_step(num, den, f_new, f, v, H, p)
+        f = f_new
+    assert k == pytest.approx(k_h, rel=1e-12)
+    keep = math.exp(-H / 0.05)
+    assert den == pytest.approx(H * 0.04 * (1 - keep ** 20) / (1 - keep), rel=1e-12)
+    # A force that does not follow the motion (a stiffening pull at rest) is not a stiffness: the
+    # floor T_f v_min^2 on D holds the estimate to N / floor; one sample's D = h v^2 reaches the
+    # floor at v = v_min sqrt(T_f / h) = 0.0707 m/s: 0.05 m/s below it, 0.1 above.
+    for speed, floored in ((0.05, True), (0.1, False)):
+        num, den, k = stiffness_step(0.0, 0.0, np.array([0.0, -1.0]), np.zeros(2), np.array([0.0, speed]), H, p)
+        assert k == pytest.approx(speed / (0.05 * 1e-4) if floored else speed / (H * speed ** 2), rel=1e-12)
+    assert stiffness_step(0.0, 0.0, np.array([0.0, 1.0]), np.zeros(2), np.array([0.0, 0.1]), H, p)[2] == 0.0
+
+
+def test_lag_damping_floor_raises_the_target_and_only_above_the_damping():
+    p = AdaptiveParams(critical_index=3.0, max_damping_ratio=10.0, rise_time=0.02, fall_time=2.0)
+    nominal = np.array([20.0])
+    up = adapt_damping(nominal, nominal, 0.0, H, p, floor=400.0)  # above the law's 200 cap: the floor rules
+    assert up[0] == pytest.approx(400.0 + (20.0 - 400.0) * math.exp(-H / 0.02))
+    assert adapt_damping(nominal, nominal, 0.0, H, p, floor=10.0)[0] == 20.0  # below nominal: nothing
+    # Above the floor the damping returns towards it with the fall time.
+    down = adapt_damping(np.array([300.0]), nominal, 0.0, H, p, floor=100.0)
+    assert down[0] == pytest.approx(100.0 + 200.0 * math.exp(-H / 2.0))
+
+
+def test_lag_damping_system_outputs_gamma_lag_k_hat():
+    from ftismc_drake.systems.stabilizers.lag_damping import LagDamping, LagDampingParams
+
+    system = LagDamping(1, H, 0.02, LagDampingParams(safety_factor=2.0, max_damping=100.0))
+    simulator = Simulator(system)
+    context = simulator.get_mutable_context()
+    system.GetInputPort("velocity").FixValue(context, [0.1])
+    system.GetInputPort("force").FixValue(context, [-0.2])  # from f_prev = 0
+    assert system.GetOutputPort("damping").Eval(context)[0] == 0.0  # before the first sample
+    simulator.AdvanceTo(0.5 * H)  # the sample at t = 0
+    k = 0.2 * 0.1 / (H * 0.01)  # N / D = 2000 N/m
+    assert system.GetOutputPort("stiffness").Eval(context)[0] == pytest.approx(k)
+    assert system.GetOutputPort("damping").Eval(context)[0] == pytest.approx(min(100.0, 2.0 * 0.02 * k))  # 80
+    with pytest.raises(ValueError, match="lag"):
+        LagDamping(1, H, -1.0, LagDampingParams())

@@ -93,6 +93,10 @@ DOMAINS = {
     "admittance.tank.initial": ("in [minimum, maximum]", [-1.0, 3.0, NAN]),  # minimum 0.01, maximum 2
     "admittance.tank.minimum": ("x >= 0, < maximum", [-1.0, 5.0, NAN]),
     "admittance.tank.maximum": ("x >= 0 (and > minimum)", [-1.0, NAN, INF]),
+    "admittance.lag_damping.safety_factor": POSITIVE,
+    "admittance.lag_damping.forgetting_time": POSITIVE,
+    "admittance.lag_damping.min_speed": POSITIVE,
+    "admittance.lag_damping.max_damping": POSITIVE,
     "metrics.certificate.peak_speed": POSITIVE,
     "metrics.certificate.final_speed": POSITIVE,
     "metrics.certificate.settled_speed": POSITIVE,

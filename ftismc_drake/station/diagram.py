@@ -59,6 +59,7 @@ from ftismc_drake.systems.sensing.faults import FaultGuard, SensorFault
 from ftismc_drake.systems.sensing.fixed_time_observer import FixedTimeForceObserver
 from ftismc_drake.systems.sensing.momentum_observer import MomentumObserver
 from ftismc_drake.systems.stabilizers.instability_index import InstabilityIndex
+from ftismc_drake.systems.stabilizers.lag_damping import LagDamping
 from ftismc_drake.systems.stabilizers.passivity import PassivityController, PortVelocity
 from ftismc_drake.systems.stabilizers.variable_admittance import VariableAdmittance
 from ftismc_drake.systems.task_space import TaskKinematics, TaskSelection
@@ -221,6 +222,10 @@ def admittance_filter(scenario: Scenario) -> System:
         tank = adm.tank if adm.stabilizer == "energy_tank" else None
         return VariableAdmittance(adm.mass, adm.damping, adm.stiffness, 1.0 / scenario.control.rate_hz,
                                   adm.adaptive, tank)
+    if adm.stabilizer == "lag_damping":
+        # The mass held: raising the damping alone is passive (no tank to pay from).
+        return VariableAdmittance(adm.mass, adm.damping, adm.stiffness, 1.0 / scenario.control.rate_hz,
+                                  dataclasses.replace(adm.adaptive, scale_mass=False), damping_floor=True)
     return AdmittanceFilter(adm.mass, adm.damping, adm.stiffness)
 
 
@@ -234,17 +239,38 @@ def add_stabilizer(builder: DiagramBuilder, scenario: Scenario, force_port: Outp
     period = 1.0 / scenario.control.rate_hz
     if adm.stabilizer == "passivity":
         velocity = builder.AddNamedSystem("port_velocity", PortVelocity(model_plant, model_task))
-        pc = builder.AddNamedSystem("passivity_controller", PassivityController(d, period, adm.passivity))
+        pc = builder.AddNamedSystem("passivity_controller", PassivityController(d, period, adm.passivity,
+                                                                                read_lag(scenario)))
         builder.Connect(station.output(STATE), velocity.GetInputPort("plant_state"))
         builder.Connect(force_port, pc.GetInputPort("force"))
         builder.Connect(velocity.GetOutputPort("velocity"), pc.GetInputPort("velocity"))
         return pc.GetOutputPort("force"), {"port_velocity": velocity, "passivity_controller": pc}
-    if adm.stabilizer in ("adaptive", "energy_tank"):
+    if adm.stabilizer in ("adaptive", "energy_tank", "lag_damping"):
         index = builder.AddNamedSystem("instability_index", InstabilityIndex(d, period, adm.index))
         builder.Connect(force_port, index.GetInputPort("force"))
         builder.Connect(index.GetOutputPort("index"), admittance.GetInputPort("index"))
-        return force_port, {"instability_index": index}
+        systems = {"instability_index": index}
+        if adm.stabilizer == "lag_damping":
+            velocity = builder.AddNamedSystem("port_velocity", PortVelocity(model_plant, model_task))
+            lag = builder.AddNamedSystem("lag_damping", LagDamping(d, period, read_lag(scenario, True), adm.lag_damping))
+            builder.Connect(station.output(STATE), velocity.GetInputPort("plant_state"))
+            builder.Connect(force_port, lag.GetInputPort("force"))
+            builder.Connect(velocity.GetOutputPort("velocity"), lag.GetInputPort("velocity"))
+            builder.Connect(lag.GetOutputPort("damping"), admittance.GetInputPort("damping_floor"))
+            systems.update(port_velocity=velocity, lag_damping=lag)
+        return force_port, systems
     return force_port, {}
+
+
+def read_lag(scenario: Scenario, always: bool = False) -> float:
+    """The first-order lag (s) of the force read behind the true force that the stabilizer
+    counts: 1 / K_O for the momentum observer (one gain on every joint: the lag of the task
+    force is the joints' lag), for the passivity observer only with passivity.lag_compensation
+    (or `always`); else 0."""
+    s, p = scenario.sensing, scenario.admittance.passivity
+    if not ((always or p.lag_compensation) and s.force == "observer"):
+        return 0.0
+    return 1.0 / float(np.min(s.observer.gain))  # the slowest joint's lag
 
 
 def stabilizer_signals(stabilizer: dict, admittance: System) -> dict:
@@ -253,8 +279,11 @@ def stabilizer_signals(stabilizer: dict, admittance: System) -> dict:
         pc = stabilizer["passivity_controller"]
         return {"port_energy": pc.GetOutputPort("energy"), "injected_damping": pc.GetOutputPort("damping")}
     if "instability_index" in stabilizer:
-        return {"instability_index": stabilizer["instability_index"].GetOutputPort("index"),
-                "admittance_gains": admittance.GetOutputPort("gains"), "tank": admittance.GetOutputPort("tank")}
+        signals = {"instability_index": stabilizer["instability_index"].GetOutputPort("index"),
+                   "admittance_gains": admittance.GetOutputPort("gains"), "tank": admittance.GetOutputPort("tank")}
+        if "lag_damping" in stabilizer:
+            signals["lag_stiffness"] = stabilizer["lag_damping"].GetOutputPort("stiffness")
+        return signals
     return {}
 
 

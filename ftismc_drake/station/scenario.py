@@ -16,6 +16,7 @@ from ftismc_drake.systems.controllers.base import MODES
 from ftismc_drake.systems.sensing.faults import FAULT_KINDS, FAULT_POLICIES
 from ftismc_drake.systems.stabilizers import STABILIZERS
 from ftismc_drake.systems.stabilizers.instability_index import InstabilityIndexParams
+from ftismc_drake.systems.stabilizers.lag_damping import LagDampingParams
 from ftismc_drake.systems.stabilizers.passivity import PassivityParams
 from ftismc_drake.systems.stabilizers.variable_admittance import AdaptiveParams, EnergyTankParams
 from ftismc_drake.systems.task_space import AXIS_INDEX
@@ -341,7 +342,9 @@ class AdmittanceConfig:
         "none" (eq 10 as the paper has it), "passivity" (time-domain passivity observer and
         controller at the port, `passivity`), "adaptive" (damping and mass raised while the
         force's instability index is high: `index`, `adaptive`) or "energy_tank" (the same,
-        every non-passive change paid from an energy tank: `index`, `adaptive`, `tank`).
+        every non-passive change paid from an energy tank: `index`, `adaptive`, `tank`) or
+        "lag_damping" (as "adaptive" with the mass held, and the damping at least what the force
+        read's lag needs against the human's stiffness estimated online: `lag_damping`).
     """
 
     mass: list[float] = field(default_factory=lambda: [20.0, 20.0])
@@ -352,6 +355,7 @@ class AdmittanceConfig:
     index: InstabilityIndexParams = field(default_factory=InstabilityIndexParams)
     adaptive: AdaptiveParams = field(default_factory=AdaptiveParams)
     tank: EnergyTankParams = field(default_factory=EnergyTankParams)
+    lag_damping: LagDampingParams = field(default_factory=LagDampingParams)
 
     def validate(self, prefix: str, d: int, rate_hz: float) -> None:
         for name in ("mass", "damping", "stiffness"):
@@ -364,6 +368,7 @@ class AdmittanceConfig:
         self.index.validate(f"{prefix}.index", rate_hz if rate_hz > 0 and rate_hz < float("inf") else None)
         self.adaptive.validate(f"{prefix}.adaptive")
         self.tank.validate(f"{prefix}.tank")
+        self.lag_damping.validate(f"{prefix}.lag_damping")
 
 
 @dataclass

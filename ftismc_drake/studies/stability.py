@@ -24,7 +24,7 @@ import numpy as np
 
 from ftismc_drake.runs import store
 from ftismc_drake.runs.io import atomic_write_text, save_figure
-from ftismc_drake.arms.plant import make_model_plant
+from ftismc_drake.arms.plant import make_model_plant, model_limits
 from ftismc_drake.station.scenario import Scenario, apply_overrides, dump_scenario, load_scenario
 from ftismc_drake.station.station import task_selection
 from ftismc_drake.systems.task_space import TaskKinematics
@@ -37,6 +37,7 @@ ADMITTANCE = ((20.0, 20.0), (20.0, 80.0), (5.0, 20.0))  # (k_m kg, k_b N s/m): t
 SENSING = ("truth", "sensor", "observer")
 CONTROLLERS = ("ctc", "ismc_bsp", "ftismc_bsp")
 VERDICTS = ("settled", "decaying", "unstable")
+RUNAWAY_RATE = 10.0  # rad/s: a cell on an arm without velocity limits stops here (a runaway, far past the 1 m/s bound)
 PULL = 0.03          # m, the human's target offset along the last task axis
 HUMAN_DAMPING = 10.0  # N s/m
 COMPLIANCE_BUDGET = 1.2  # a stabilizer may cost at most 20 % more compliance RMSE where the loop was stable
@@ -130,6 +131,11 @@ def cell_scenario(base: Scenario, cell: Cell, spec: StudySpec) -> Scenario:
     # circle starts at centre - r e1 = x(0)); the first map's Panda cells jumped there at 2.2 m/s.
     scenario.trajectory.center = start_position(scenario)
     scenario.arm.v0 = []
+    plant = make_model_plant(scenario.arm.model)
+    if not scenario.arm.velocity_limit and not np.all(np.isfinite(model_limits(plant).velocity)):
+        # An arm without rate limits (the paper's) would integrate a diverging loop to its end at
+        # ever smaller steps (a K_h = 10000 N/m cell ran > 6 min CPU); the reflex stops it instead.
+        scenario.arm.velocity_limit = [RUNAWAY_RATE] * plant.num_velocities()
     for text in spec.overrides:
         scenario = apply_overrides(scenario, text)
     scenario.validate()

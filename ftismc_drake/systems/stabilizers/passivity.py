@@ -7,6 +7,14 @@ port (the force the admittance reads, the end effector's measured velocity) has 
 that sum is negative (the robot has given out more energy than it took in), the controller
 injects the damping that dissipates the deficit within one sample, by taking alpha v off the
 force the admittance filter reads.
+
+The force read may lag the true one by a known first-order lag tau_l: the momentum observer's
+estimate obeys r_dot = K_O (f - r) (De Luca and Mattone 2005), so f = r + r_dot / K_O, and the
+port's true power is f . v = r . v + (r_dot / K_O) . v. The observer of the force read alone
+sees r . v, which stays near zero while the lag's negative damping (about K_h / K_O against a
+stiff hand) gives the person energy; with `lag` = tau_l it sums h (r_k + tau_l (r_k - r_{k-1}) / h) . v_k,
+the power of the force the read lags behind (the difference enters the energy sum only, where
+its noise averages out, never the force path).
 """
 
 from dataclasses import dataclass
@@ -26,10 +34,13 @@ class PassivityParams:
     max_damping: cap on the injected damping alpha, N s/m (alpha = -W / (h |v|^2) is unbounded
         as |v| -> 0; the cap is what a real actuator can render).
     min_speed: port speed below which no damping is injected, m/s (the same division by ~0).
+    lag_compensation: with the momentum observer's estimate, the observed energy counts the
+        observer's lag 1/K_O (module docstring); false: the force read as it is (Hannaford and Ryu).
     """
 
     max_damping: float = 500.0
     min_speed: float = 1e-4
+    lag_compensation: bool = True
 
     def validate(self, prefix: str) -> None:
         require_positive(f"{prefix}.max_damping", self.max_damping)
@@ -37,14 +48,19 @@ class PassivityParams:
 
 
 def passivity_step(energy: float, force: np.ndarray, velocity: np.ndarray, period: float,
-                   max_damping: float, min_speed: float) -> tuple[float, float]:
+                   max_damping: float, min_speed: float, lag: float = 0.0,
+                   previous: np.ndarray | None = None) -> tuple[float, float]:
     """One sample of the observer and controller: (energy after the sample, alpha).
 
-    Observer (Hannaford and Ryu 2002, eq 7): W_k = W_{k-1} + h f_k . v_k.
+    Observer (Hannaford and Ryu 2002, eq 7): W_k = W_{k-1} + h f_k . v_k; with `lag` tau_l and
+    the previous sample's force, W_k = W_{k-1} + h f_k . v_k + tau_l (f_k - f_{k-1}) . v_k
+    (the power of f + tau_l f_dot, the force a first-order lag tau_l turned into f).
     Controller (eq 9, Ryu et al. 2004 eq 10): alpha_k = -W_k / (h |v_k|^2) while W_k < 0, capped
     at max_damping; the energy it dissipates, h alpha_k |v_k|^2, is added back to W_k.
     """
     energy = energy + period * float(force @ velocity)
+    if lag and previous is not None:
+        energy += lag * float((force - previous) @ velocity)
     speed2 = float(velocity @ velocity)
     alpha = 0.0
     if energy < 0.0 and speed2 > min_speed * min_speed:
@@ -80,18 +96,22 @@ class PassivityController(LeafSystem):
         force path gains no delay).
     Output `energy` (1), J: W_k, the observed energy (zero or positive after the controller).
     Output `damping` (1), N s/m: alpha_k.
-    Discrete state: [W; alpha], zero at the start (the port at rest holds no energy).
+    Discrete state: [W; alpha; f_{k-1} (d)], zero at the start (the port at rest holds no
+    energy, and the force read is zero before the human takes hold).
+    lag: tau_l, s, the first-order lag of the force read behind the true force (0: none).
     """
 
-    def __init__(self, d: int, period: float, params: PassivityParams):
+    def __init__(self, d: int, period: float, params: PassivityParams, lag: float = 0.0):
         super().__init__()
         if not period > 0:
             raise ValueError(f"PassivityController.period: must be > 0 s, got {period}")
+        if not lag >= 0:
+            raise ValueError(f"PassivityController.lag: must be >= 0 s, got {lag}")
         params.validate("PassivityController")
-        self.period, self.params = float(period), params
+        self.period, self.params, self.lag = float(period), params, float(lag)
         self._force = self.DeclareVectorInputPort("force", d)
         self._velocity = self.DeclareVectorInputPort("velocity", d)
-        self._state = self.DeclareDiscreteState(2)
+        self._state = self.DeclareDiscreteState(2 + d)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         ticket = {self.discrete_state_ticket(self._state)}
         self.DeclareVectorOutputPort("force", d, self._output)
@@ -102,9 +122,11 @@ class PassivityController(LeafSystem):
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         p = self.params
-        energy, alpha = passivity_step(context.get_discrete_state(self._state)[0], self._force.Eval(context),
-                                       self._velocity.Eval(context), self.period, p.max_damping, p.min_speed)
-        discrete_state.set_value(self._state, [energy, alpha])
+        x = context.get_discrete_state(self._state).value()
+        force = self._force.Eval(context)
+        energy, alpha = passivity_step(x[0], force, self._velocity.Eval(context), self.period, p.max_damping,
+                                       p.min_speed, self.lag, x[2:])
+        discrete_state.set_value(self._state, np.concatenate([[energy, alpha], force]))
 
     def _output(self, context: Context, output: BasicVector) -> None:
         alpha = context.get_discrete_state(self._state)[1]

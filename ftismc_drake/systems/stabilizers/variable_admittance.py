@@ -72,13 +72,19 @@ class EnergyTankParams:
 
 
 def adapt_damping(damping: np.ndarray, nominal: np.ndarray, index: float, period: float,
-                  params: AdaptiveParams) -> np.ndarray:
+                  params: AdaptiveParams, floor: float = 0.0) -> np.ndarray:
     """One sample of the damping law: first order towards max_damping_ratio * nominal while
-    index > critical_index, towards nominal otherwise (exact for a held target)."""
+    index > critical_index, towards nominal otherwise (exact for a held target); with `floor`
+    (N s/m, lag_damping.py's b_req, capped there), the target is at least the floor, reached
+    with rise_time while above the damping."""
     if index > params.critical_index:
         target, tau = params.max_damping_ratio * nominal, params.rise_time
     else:
         target, tau = nominal, params.fall_time
+    if floor > 0.0:
+        need = np.maximum(target, floor)
+        tau = np.where(need > damping, params.rise_time, tau)
+        target = need
     return target + (damping - target) * np.exp(-period / tau)
 
 
@@ -100,13 +106,14 @@ class VariableAdmittance(LeafSystem):
 
     Input  `desired`: [x_d; xdot_d; xddot_d] (3d).  Input `force`: f_e (d), N.
     Input  `index`: I_s (1), from `InstabilityIndex`.
+    Input  `damping_floor` (1), N s/m, with damping_floor=True: b_req of `LagDamping`.
     Output `reference`: [x_r; xdot_r; xddot_r] (3d), as `AdmittanceFilter`'s.
     Output `gains`: [k_m (d); k_b (d)], kg and N s/m.  Output `tank`: T (1), J (0 without tank).
     Continuous state [xi; xi_dot] (2d), zero; discrete state [k_m (d); k_b (d); T].
     """
 
     def __init__(self, mass, damping, stiffness, period: float, params: AdaptiveParams,
-                 tank: EnergyTankParams | None = None):
+                 tank: EnergyTankParams | None = None, damping_floor: bool = False):
         super().__init__()
         self.mass0, self.damping0, self.stiffness = (np.asarray(a, dtype=float) for a in (mass, damping, stiffness))
         d = self.mass0.size
@@ -125,6 +132,7 @@ class VariableAdmittance(LeafSystem):
         self._desired = self.DeclareVectorInputPort("desired", 3 * d)
         self._force = self.DeclareVectorInputPort("force", d)
         self._index = self.DeclareVectorInputPort("index", 1)
+        self._floor = self.DeclareVectorInputPort("damping_floor", 1) if damping_floor else None
         self.DeclareContinuousState(2 * d)
         self._gains = self.DeclareDiscreteState(
             np.concatenate([self.mass0, self.damping0, [tank.initial if tank else 0.0]]))
@@ -158,7 +166,9 @@ class VariableAdmittance(LeafSystem):
         g = context.get_discrete_state(self._gains).value()
         mass, damping, tank = g[:d], g[d: 2 * d], g[2 * d]
         xi_dot = context.get_continuous_state_vector().CopyToVector()[d:]
-        damping = adapt_damping(damping, self.damping0, float(self._index.Eval(context)[0]), self.period, self.params)
+        floor = float(self._floor.Eval(context)[0]) if self._floor is not None else 0.0
+        damping = adapt_damping(damping, self.damping0, float(self._index.Eval(context)[0]), self.period, self.params,
+                                floor)
         new_mass = self.mass0 * damping / self.damping0 if self.params.scale_mass else self.mass0
         if self.tank is not None:
             tank, mass = tank_step(tank, mass, new_mass, damping, xi_dot, self.period, self.tank)
