@@ -42,7 +42,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="none, passivity, energy_tank, adaptive (comma-separated: one map each)")
     parser.add_argument("--duration", type=float, default=3.5, help="simulated time of each run, s")
     parser.add_argument("--human-damping", type=float, default=10.0, help="the human's damping B_h, N s/m")
+    parser.add_argument("--pull", type=float, default=0.03,
+                        help="the human's goal offset along the last task axis, m (negative: down, e.g. into a table)")
     parser.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
+    parser.add_argument("--stored-only", action="store_true",
+                        help="run nothing: write the tables from the runs already in the store, naming the cells not run")
     add_out_argument(parser, "folder", required=True, help="output folder: runs/, stability.csv, stability.md, stability.png")
 
 
@@ -51,8 +55,9 @@ def main(args: argparse.Namespace) -> int:
                      stiffness=_floats("--stiffness", args.stiffness), admittance=_pairs(args.admittance),
                      sensing=[s for s in args.sensing.split(",") if s],
                      stabilizers=[s for s in args.stabilizer.split(",") if s], duration=args.duration,
-                     overrides=list(args.overrides), human_damping=args.human_damping)
-    rows = run_study(args.scenario, spec, Path(args.out), workers=args.workers, say=lambda line: print(line, flush=True))
+                     overrides=list(args.overrides), human_damping=args.human_damping, pull=args.pull)
+    rows = run_study(args.scenario, spec, Path(args.out), workers=args.workers, say=lambda line: print(line, flush=True),
+                     stored_only=args.stored_only)
     print(markdown(rows), end="")
     failed = sum(not r["certified"] for r in rows)
     print(f"stability: {len(rows)} cells, {failed} without a certificate -> {args.out}/stability.md")

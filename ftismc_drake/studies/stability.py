@@ -1,12 +1,14 @@
 """The coupled-stability map of any scenario: a human arm model of stiffness K_h holds the end
 effector while the admittance reads the true, sensed or estimated force (docs/stability.md).
 
-Each cell is one run of the scenario with these changes (`cell_overrides`): the reference path
-a fixed point (trajectory radius 0, the arm at rest: v0 = 0), the human (human.source arm_model)
-takes hold at 0.5 s with a 0.3 s ramp and pulls the end effector 3 cm along the last task axis
-with stiffness K_h and damping B_h (10 N s/m by default: little help from the human's own
-damping), the admittance mass and damping of the cell (stiffness kept), the sensing mode, and
-admittance.stabilizer. Its verdict and numbers are the run's certificate (runs/certificate.py).
+Each cell is one run of the scenario with these changes (`cell_scenario`): the reference path
+a fixed point where arm.q0 puts the end effector (trajectory radius 0, its centre at x(0)) and
+the arm at rest there (v0 = 0), the human (human.source arm_model) takes hold at 0.5 s with a
+0.3 s ramp and pulls the end effector `pull` (3 cm) along the last task axis with stiffness K_h
+and damping B_h (10 N s/m by default: little help from the human's own damping), the admittance
+mass and damping of the cell (stiffness kept), the sensing mode, and admittance.stabilizer; an
+arm without joint velocity limits gets RUNAWAY_RATE as its reflex, so a diverging run stops.
+Its verdict and numbers are the run's certificate (runs/certificate.py).
 Runs go through the run store (runs/store.py), so a study stopped part-way resumes; the table
 (CSV and markdown) and the map (PNG) are rewritten after every group of runs (one point of
 the grid, every controller and stabilizer there).
@@ -63,7 +65,8 @@ class Cell:
 @dataclass
 class StudySpec:
     """What to map: the grid's axes, the run length (s), extra YAML overrides for every run,
-    and the human's damping B_h (N s/m)."""
+    the human's damping B_h (N s/m) and the human's goal offset along the last task axis (m;
+    negative pushes down, e.g. into a table)."""
 
     controllers: Sequence[str] = CONTROLLERS
     stiffness: Sequence[float] = STIFFNESS
@@ -73,6 +76,7 @@ class StudySpec:
     duration: float = 3.5
     overrides: Sequence[str] = field(default_factory=list)
     human_damping: float = HUMAN_DAMPING
+    pull: float = PULL
 
     def validate(self) -> None:
         if not self.duration >= 2.5:
@@ -87,6 +91,8 @@ class StudySpec:
             raise ConfigError("--stiffness", f"must be values >= 0 N/m, got {list(self.stiffness)}")
         if not self.admittance or any(not (m > 0 and b > 0) for m, b in self.admittance):
             raise ConfigError("--admittance", f"must be pairs mass:damping > 0, got {list(self.admittance)}")
+        if not (np.isfinite(self.pull) and 0 < abs(self.pull) <= 0.2):
+            raise ConfigError("--pull", f"must be a nonzero offset within 0.2 m, got {self.pull}")
 
     def cells(self) -> list[Cell]:
         # In the order given (first sensing mode, first admittance, first stiffness first), every
@@ -96,12 +102,13 @@ class StudySpec:
                 itertools.product(self.sensing, self.admittance, self.stiffness, self.controllers, self.stabilizers)]
 
 
-def cell_overrides(cell: Cell, d: int, duration: float, human_damping: float = HUMAN_DAMPING) -> str:
+def cell_overrides(cell: Cell, d: int, duration: float, human_damping: float = HUMAN_DAMPING,
+                   pull: float = PULL) -> str:
     """The YAML changes that make a scenario with d task axes into `cell` (module docstring)."""
     def axes(v: float) -> list[float]:
         return [v] * d
 
-    goal = [0.0] * (d - 1) + [PULL]
+    goal = [0.0] * (d - 1) + [pull]
     # A tared F/T sensor (no bias), noise per axis as the default sensor's.
     sensor = "sensor: {noise_std: %s, bias: %s}, " % (axes(0.2), axes(0.0))
     return (
@@ -125,7 +132,7 @@ def start_position(scenario: Scenario) -> list[float]:
 
 
 def cell_scenario(base: Scenario, cell: Cell, spec: StudySpec) -> Scenario:
-    scenario = apply_overrides(base, cell_overrides(cell, base.task_dim, spec.duration, spec.human_damping))
+    scenario = apply_overrides(base, cell_overrides(cell, base.task_dim, spec.duration, spec.human_damping, spec.pull))
     # The arm at rest at its reference: with radius 0, x_d is the trajectory's centre, which on
     # panda.yaml and ur5.yaml is the circle's centre, 0.1 m from where q0 puts the tool (their
     # circle starts at centre - r e1 = x(0)); the first map's Panda cells jumped there at 2.2 m/s.
@@ -182,10 +189,11 @@ def row(cell: Cell, scenario: Scenario, summary: dict) -> dict:
 
 
 def run_study(scenario_file: str | None, spec: StudySpec, out: Path, *, workers: int | None = None,
-              say: Callable[[str], None] = print) -> list[dict]:
+              say: Callable[[str], None] = print, stored_only: bool = False) -> list[dict]:
     """Runs (or reuses) every cell of `spec` on the scenario, writing the table and the map to
     `out` after each group (one sensing mode, admittance and K_h: every controller and
-    stabilizer there); returns the rows."""
+    stabilizer there); returns the rows. With `stored_only`, runs nothing: the tables hold the
+    cells the store already has, and the others are named as not run."""
     spec.validate()
     base = load_scenario(scenario_file)
     out = Path(out)
@@ -199,6 +207,14 @@ def run_study(scenario_file: str | None, spec: StudySpec, out: Path, *, workers:
         say(f"stability: {base.name}, sensing {sensing}, k_m {mass:g}, k_b {damping:g}, K_h {k_h:g}: "
             f"{len(group)} cells")
         runs = [store.Run(dump_scenario(scenarios[c]), c.controller, out / "runs" / c.name) for c in group]
+        if stored_only:
+            missing = [c.name for c, r in zip(group, runs) if store.saved_summary(r.folder, r.key) is None]
+            if missing:
+                say(f"not run: {', '.join(missing)}")
+            group = [c for c in group if c.name not in missing]
+            runs = [r for r in runs if r.folder.name not in missing]
+            if not group:
+                continue
         saved = store.run_all(runs, workers=workers, keep_going=True, say=say,
                               label=lambda r: r.folder.name)
         rows += [row(c, scenarios[c], s.summary) for c, s in zip(group, saved)]

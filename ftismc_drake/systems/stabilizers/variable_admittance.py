@@ -35,7 +35,7 @@ class AdaptiveParams:
     scale_mass: the mass follows the damping (k_m / k_b kept) when true.
     """
 
-    critical_index: float = 1.0
+    critical_index: float = 3.5
     max_damping_ratio: float = 10.0
     rise_time: float = 0.02
     fall_time: float = 2.0
