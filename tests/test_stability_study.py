@@ -169,3 +169,27 @@ def test_each_cell_starts_at_rest_at_its_reference():
     world = frame.CalcPoseInWorld(context).translation()
     np.testing.assert_allclose(paper.trajectory.center, [world[0] - 0.1, world[2] + 0.2], atol=1e-12)
     assert np.linalg.norm(paper.trajectory.center) > 0.1
+
+
+def test_stabilized_overrides_reach_only_the_stabilized_cells_and_pull_sets_the_goal():
+    from ftismc_drake.studies.stability import cell_scenario
+
+    spec = StudySpec(stabilized_overrides=["{control: {anti_windup: true}}"], pull=-0.05)
+    base = load_scenario("panda.yaml")
+    plain = cell_scenario(base, Cell("ismc_bsp", 3000.0, 20.0, 20.0, "truth", "none"), spec)
+    after = cell_scenario(base, Cell("ismc_bsp", 3000.0, 20.0, 20.0, "truth", "lag_damping"), spec)
+    assert not plain.control.anti_windup and after.control.anti_windup
+    assert after.human.arm_model.goal_points == [[0.0, 0.0, -0.05]]
+    for pull in (0.0, 0.3):
+        with pytest.raises(ConfigError) as err:
+            StudySpec(pull=pull).validate()
+        assert err.value.field == "--pull"
+    StudySpec(pull=0.2).validate()
+
+
+def test_the_paper_arm_gets_the_runaway_reflex_and_the_panda_keeps_its_limits():
+    from ftismc_drake.studies.stability import RUNAWAY_RATE, cell_scenario
+
+    cell = Cell("ctc", 300.0, 20.0, 20.0, "truth", "none")
+    assert cell_scenario(load_scenario(), cell, StudySpec()).arm.velocity_limit == [RUNAWAY_RATE] * 2
+    assert cell_scenario(load_scenario("panda.yaml"), cell, StudySpec()).arm.velocity_limit == []

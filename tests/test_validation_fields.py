@@ -182,6 +182,7 @@ UNCHECKED = {
     "control.anti_windup": "boolean",
     "admittance.index.taper": "boolean",
     "admittance.adaptive.scale_mass": "boolean",
+    "admittance.passivity.lag_compensation": "boolean",
     "sensing.observer.subtract_disturbance": "boolean",
     "sensing.fixed_time.subtract_disturbance": "boolean",
     "environment.table.enabled": "boolean",

@@ -32,6 +32,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default=None, help="scenario YAML (default: the paper's)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="YAML",
                         help="YAML overriding scenario fields in every run, e.g. --set 'control: {anti_windup: true}'")
+    parser.add_argument("--set-stabilized", dest="stabilized_overrides", action="append", default=[], metavar="YAML",
+                        help="YAML overriding scenario fields in the runs with a stabilizer only, "
+                             "e.g. --set-stabilized 'control: {anti_windup: true}'")
     parser.add_argument("--controllers", default=",".join(CONTROLLERS), help="comma-separated controller names")
     parser.add_argument("--stiffness", default=",".join(f"{k:g}" for k in STIFFNESS),
                         help="the human's stiffness K_h, N/m, comma-separated")
@@ -55,7 +58,8 @@ def main(args: argparse.Namespace) -> int:
                      stiffness=_floats("--stiffness", args.stiffness), admittance=_pairs(args.admittance),
                      sensing=[s for s in args.sensing.split(",") if s],
                      stabilizers=[s for s in args.stabilizer.split(",") if s], duration=args.duration,
-                     overrides=list(args.overrides), human_damping=args.human_damping, pull=args.pull)
+                     overrides=list(args.overrides), human_damping=args.human_damping, pull=args.pull,
+                     stabilized_overrides=list(args.stabilized_overrides))
     rows = run_study(args.scenario, spec, Path(args.out), workers=args.workers, say=lambda line: print(line, flush=True),
                      stored_only=args.stored_only)
     print(markdown(rows), end="")

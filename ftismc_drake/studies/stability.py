@@ -65,8 +65,9 @@ class Cell:
 @dataclass
 class StudySpec:
     """What to map: the grid's axes, the run length (s), extra YAML overrides for every run,
-    the human's damping B_h (N s/m) and the human's goal offset along the last task axis (m;
-    negative pushes down, e.g. into a table)."""
+    the human's damping B_h (N s/m), the human's goal offset along the last task axis (m;
+    negative pushes down, e.g. into a table), and YAML overrides for the runs with a stabilizer
+    only (e.g. the ISMC anti-windup that goes with it on an arm whose actuators clip)."""
 
     controllers: Sequence[str] = CONTROLLERS
     stiffness: Sequence[float] = STIFFNESS
@@ -77,6 +78,7 @@ class StudySpec:
     overrides: Sequence[str] = field(default_factory=list)
     human_damping: float = HUMAN_DAMPING
     pull: float = PULL
+    stabilized_overrides: Sequence[str] = field(default_factory=list)
 
     def validate(self) -> None:
         if not self.duration >= 2.5:
@@ -143,7 +145,7 @@ def cell_scenario(base: Scenario, cell: Cell, spec: StudySpec) -> Scenario:
         # An arm without rate limits (the paper's) would integrate a diverging loop to its end at
         # ever smaller steps (a K_h = 10000 N/m cell ran > 6 min CPU); the reflex stops it instead.
         scenario.arm.velocity_limit = [RUNAWAY_RATE] * plant.num_velocities()
-    for text in spec.overrides:
+    for text in list(spec.overrides) + (list(spec.stabilized_overrides) if cell.stabilizer != "none" else []):
         scenario = apply_overrides(scenario, text)
     scenario.validate()
     return scenario
