@@ -115,12 +115,13 @@ def test_passivity_ports_and_their_sizes():
 
 
 def test_stabilizer_defaults_are_the_documented_ones():
-    # docs/stability.md's parameter lists; the index's are fzi's stability_observer.py values.
+    # docs/stability.md's parameter lists (the critical index recalibrated to 3.5 there); the
+    # index's are fzi's stability_observer.py values.
     assert (PassivityParams().max_damping, PassivityParams().min_speed) == (500.0, 1e-4)
     p = InstabilityIndexParams()
     assert (p.samples, p.crossover_hz, p.forgetting, p.force_scale, p.rms_samples, p.taper) == (128, 20.0, 0.99, 100.0, 25, True)
     a = AdaptiveParams()
-    assert (a.critical_index, a.max_damping_ratio, a.rise_time, a.fall_time, a.scale_mass) == (1.0, 10.0, 0.02, 2.0, True)
+    assert (a.critical_index, a.max_damping_ratio, a.rise_time, a.fall_time, a.scale_mass) == (3.5, 10.0, 0.02, 2.0, True)
     t = EnergyTankParams()
     assert (t.initial, t.minimum, t.maximum) == (1.0, 0.01, 2.0)
 
