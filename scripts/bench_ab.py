@@ -16,10 +16,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
-import subprocess
 import sys
+
+from tree_runner import run_in_tree
 
 RUN = """
 import json, sys
@@ -33,10 +33,7 @@ DEFAULT_CONTROLLERS = "pid,ctc,ismc_pid,ismc_ctc,ismc_bsp,ftismc_bsp,bsp,ftismc_
 
 
 def bench(tree: str, controllers: str, mode: str, duration: float) -> dict:
-    env = {**os.environ, "PYTHONPATH": os.path.abspath(tree)}
-    out = subprocess.run([sys.executable, "-P", "-c", RUN, controllers, mode, str(duration)], env=env,
-                         capture_output=True, text=True, check=True).stdout
-    return json.loads(out.strip().splitlines()[-1])
+    return run_in_tree(tree, RUN, controllers, mode, duration)
 
 
 def main() -> int:

@@ -20,8 +20,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
+
+from tree_runner import run_in_tree
 
 RUN = """
 import json, sys, time
@@ -88,10 +89,7 @@ print(json.dumps({"cycles": int(result.t.size), "stopped": result.stopped, "cpu_
 
 
 def run(tree: str, controller: str, duration: float) -> dict:
-    env = {**os.environ, "PYTHONPATH": os.path.abspath(tree)}
-    out = subprocess.run([sys.executable, "-P", "-c", RUN, controller, str(duration)], env=env,
-                         capture_output=True, text=True, check=True).stdout
-    return json.loads(out.strip().splitlines()[-1])
+    return run_in_tree(tree, RUN, controller, duration)
 
 
 def main() -> int:
