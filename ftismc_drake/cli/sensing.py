@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ftismc_drake.cli.common import (add_out_argument, add_scenario_arguments, controller_list, positive_workers,
                                      scenario_from_args)
-from ftismc_drake.studies.sensing import CONTROLLERS, MODES, markdown, modes_named, run_sensing
+from ftismc_drake.studies.sensing import CONTROLLERS, DEFAULT_MODES, MODES, markdown, modes_named, run_sensing
 from ftismc_drake.systems.controllers import check_name
 from ftismc_drake.util.validation import ConfigError
 
@@ -19,7 +19,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "(default: the scenario's)")
     parser.add_argument("--controllers", default=",".join(CONTROLLERS),
                         help=f"comma-separated controllers (default {','.join(CONTROLLERS)})")
-    parser.add_argument("--modes", default=",".join(MODES), help=f"comma-separated sensing modes (default {','.join(MODES)})")
+    parser.add_argument("--modes", default=",".join(DEFAULT_MODES),
+                        help=f"comma-separated sensing modes of {', '.join(MODES)} (default {','.join(DEFAULT_MODES)})")
     parser.add_argument("--pairs", default=None, metavar="CTRL:MODE,...",
                         help="run only these (controller, sensing mode) pairs instead of the grid")
     parser.add_argument("--workers", type=int, default=None, help="parallel simulation processes (default: one per core)")

@@ -40,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the human's stiffness K_h, N/m, comma-separated")
     parser.add_argument("--admittance", default=",".join(f"{m:g}:{b:g}" for m, b in ADMITTANCE),
                         help="admittance mass:damping pairs (kg:N s/m), comma-separated")
-    parser.add_argument("--sensing", default="observer", help="truth, sensor, observer (comma-separated)")
+    parser.add_argument("--sensing", default="observer", help="truth, sensor, observer, fixed_time_observer (comma-separated)")
     parser.add_argument("--stabilizer", default="none",
                         help="none, passivity, energy_tank, adaptive (comma-separated: one map each)")
     parser.add_argument("--duration", type=float, default=3.5, help="simulated time of each run, s")

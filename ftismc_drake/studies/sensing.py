@@ -29,7 +29,10 @@ MODES = {
     "sensor": "{sensing: {force: sensor}}",
     "observer": "{sensing: {force: observer}}",
     "observer_raw": "{sensing: {force: observer, observer: {subtract_disturbance: false}}}",
+    # The paper's future work (docs/sensing.md): not in the default grid, asked for by name.
+    "fixed_time_observer": "{sensing: {force: fixed_time_observer}}",
 }
+DEFAULT_MODES = ("truth", "sensor", "observer", "observer_raw")
 CONTROLLERS = ("ctc", "ismc_bsp", "ftismc_bsp")
 COLUMNS = ("controller", "sensing", "status", "tracking_rmse_mm", "compliance_rmse_mm",
            "reference_compliance_rmse_mm", "force_estimate_rmse_N", "force_delay_ms", "cpu_s")

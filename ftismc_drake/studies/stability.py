@@ -36,7 +36,7 @@ from ftismc_drake.util.validation import ConfigError
 
 STIFFNESS = (300.0, 1000.0, 3000.0, 10000.0)        # K_h, N/m
 ADMITTANCE = ((20.0, 20.0), (20.0, 80.0), (5.0, 20.0))  # (k_m kg, k_b N s/m): the paper's, 4 k_b, k_m / 4
-SENSING = ("truth", "sensor", "observer")
+SENSING = ("truth", "sensor", "observer", "fixed_time_observer")
 CONTROLLERS = ("ctc", "ismc_bsp", "ftismc_bsp")
 VERDICTS = ("settled", "decaying", "unstable")
 RUNAWAY_RATE = 10.0  # rad/s: a cell on an arm without velocity limits stops here (a runaway, far past the 1 m/s bound)
