@@ -136,6 +136,7 @@ MODULES.update({
     "ftismc_drake/systems/stabilizers/instability_index.py": [NEW, STAB],
     "ftismc_drake/systems/stabilizers/variable_admittance.py": [NEW, STAB, STUDY],
     "ftismc_drake/systems/stabilizers/anti_windup.py": [NEW, STUDY],
+    "ftismc_drake/systems/stabilizers/lag_damping.py": [STAB, STUDY],
     "ftismc_drake/systems/torque_rate_limiter.py": [NEW, RATE, f"{ROBOT}::test_station_torque_measured_is_rate_limited_from_the_gravity_hold"],
     "ftismc_drake/runs/certificate.py": [NEW, STAB],
     "ftismc_drake/station/hardware.py": [NEW, ROBOT],
