@@ -320,3 +320,43 @@ def test_lag_damping_system_outputs_gamma_lag_k_hat():
     assert system.GetOutputPort("damping").Eval(context)[0] == pytest.approx(min(100.0, 2.0 * 0.02 * k))  # 80
     with pytest.raises(ValueError, match="lag"):
         LagDamping(1, H, -1.0, LagDampingParams())
+
+
+def test_lag_damping_system_samples_follow_the_recurrence_written_out():
+    # N_k = lambda N_{k-1} - (f_k - f_{k-1}) . v_k, D_k = lambda D_{k-1} + h |v_k|^2,
+    # K_hat = max(0, N / max(D, T_f v_min^2)) (lag_damping.py's docstring), over five samples of a
+    # force and a velocity that change every sample, so N and D differ from the second on.
+    from ftismc_drake.systems.stabilizers.lag_damping import LagDamping, LagDampingParams
+
+    p = LagDampingParams(safety_factor=2.0, forgetting_time=0.05, min_speed=0.01, max_damping=1e9)
+    forces = [np.array([-0.2, 0.1]), np.array([-0.5, 0.3]), np.array([-0.6, 0.2]), np.array([-1.1, 0.6]), np.array([-1.0, 0.4])]
+    speeds = [np.array([0.1, -0.05]), np.array([0.2, -0.1]), np.array([0.15, 0.05]), np.array([0.3, -0.2]), np.array([0.1, 0.1])]
+    system = LagDamping(2, H, 0.02, p)
+    simulator = Simulator(system)
+    context = simulator.get_mutable_context()
+    lam, floor = math.exp(-H / 0.05), 0.05 * 0.01 ** 2
+    num = den = 0.0
+    previous = np.zeros(2)
+    for k, (f, v) in enumerate(zip(forces, speeds)):
+        system.GetInputPort("force").FixValue(context, f)
+        system.GetInputPort("velocity").FixValue(context, v)
+        simulator.AdvanceTo((k + 0.5) * H)  # the sample at k h
+        num = lam * num - (f[0] - previous[0]) * v[0] - (f[1] - previous[1]) * v[1]
+        den = lam * den + H * (v[0] ** 2 + v[1] ** 2)
+        k_hat = max(0.0, num / max(den, floor))
+        previous = f
+        assert system.GetOutputPort("stiffness").Eval(context)[0] == pytest.approx(k_hat, rel=1e-12, abs=1e-12)
+        assert system.GetOutputPort("damping").Eval(context)[0] == pytest.approx(2.0 * 0.02 * k_hat, rel=1e-12, abs=1e-12)
+    assert num != pytest.approx(den)  # the samples did tell the two sums apart
+
+
+def test_lag_damping_period_and_defaults():
+    from ftismc_drake.systems.stabilizers.lag_damping import LagDamping, LagDampingParams
+
+    for period in (0.0, -H):
+        with pytest.raises(ValueError, match="period"):
+            LagDamping(1, period, 0.02, LagDampingParams())
+    LagDamping(1, H, 0.0, LagDampingParams())  # no lag (the true force): allowed, b_req = 0
+    # docs/stability.md's parameter list.
+    p = LagDampingParams()
+    assert (p.safety_factor, p.forgetting_time, p.min_speed, p.max_damping) == (2.0, 0.05, 0.01, 2000.0)
