@@ -699,6 +699,57 @@ def test_clipped_acceleration_by_hand_with_fewer_task_axes_than_joints():
             ClippedAcceleration(1, 2, bad)
 
 
+def test_clipped_acceleration_rate_limit_checks_on_both_sides_and_its_samples_at_offset_zero():
+    from ftismc_drake.systems.stabilizers.anti_windup import ClippedAcceleration
+
+    limit, start = [10.0, 5.0], [0.0, 0.0]
+    system = ClippedAcceleration(1, 2, limit, rate_limit=1000.0, period=H, initial=start)  # accepted
+    # The robot's limiter samples at the controller's times k T (offset 0), as TorqueRateLimiter.
+    events = system.GetUniquePeriodicDiscreteUpdateAttribute()
+    assert (events.period_sec(), events.offset_sec()) == (H, 0.0)
+    ClippedAcceleration(1, 2, limit, rate_limit=[1e-9, 1000.0], period=1e-9, initial=start)  # any positive
+    bad = [dict(rate_limit=0.0, period=H, initial=start), dict(rate_limit=[1000.0, -1.0], period=H, initial=start),
+           dict(rate_limit=1000.0, period=0.0, initial=start), dict(rate_limit=1000.0, period=-H, initial=start),
+           dict(rate_limit=1000.0, initial=start),  # no period: a rate limit needs the sample period
+           dict(rate_limit=1000.0, period=H, initial=[0.0]), dict(rate_limit=1000.0, period=H, initial=[0.0] * 3)]
+    for kwargs in bad:
+        with pytest.raises(ValueError, match=r"^ClippedAcceleration: rate_limit must be > 0"):
+            ClippedAcceleration(1, 2, limit, **kwargs)
+
+
+def test_passivity_controller_with_a_lag_against_the_recurrence_written_out():
+    # W_k = W_{k-1} + h f_k . v_k + tau_l (f_k - f_{k-1}) . v_k (f_{-1} = 0), then alpha_k =
+    # min(cap, -W_k / (h |v_k|^2)) while W_k < 0, and W_k += h alpha_k |v_k|^2 (passivity.py).
+    lag, cap = 0.02, 500.0
+    system = PassivityController(2, H, PassivityParams(max_damping=cap, min_speed=1e-4), lag=lag)
+    simulator = Simulator(system)
+    context = simulator.get_mutable_context()
+    forces = [np.array([1.0, -2.0]), np.array([-3.0, 1.0]), np.array([-5.0, 4.0])]
+    speeds = [np.array([0.1, 0.05]), np.array([0.2, -0.1]), np.array([0.3, -0.2])]
+    energy, previous = 0.0, np.zeros(2)
+    for k, (f, v) in enumerate(zip(forces, speeds)):
+        system.GetInputPort("force").FixValue(context, f)
+        system.GetInputPort("velocity").FixValue(context, v)
+        simulator.AdvanceTo((k + 0.5) * H)
+        energy += H * (f[0] * v[0] + f[1] * v[1]) + lag * ((f[0] - previous[0]) * v[0] + (f[1] - previous[1]) * v[1])
+        speed2 = v[0] ** 2 + v[1] ** 2
+        alpha = min(cap, -energy / (H * speed2)) if energy < 0 else 0.0
+        energy += H * alpha * speed2
+        previous = f
+        assert system.GetOutputPort("energy").Eval(context)[0] == pytest.approx(energy, rel=1e-12, abs=1e-15), k
+        assert system.GetOutputPort("damping").Eval(context)[0] == pytest.approx(alpha, rel=1e-12, abs=1e-15), k
+    assert alpha > 0  # the last sample did inject damping
+
+
+def test_adaptive_damping_below_nominal_returns_with_the_fall_time():
+    # Below the critical index the damping goes back to nominal with fall_time, from below as
+    # from above (no floor: lag_damping's branch is only for a positive floor).
+    p = AdaptiveParams(critical_index=3.5, max_damping_ratio=10.0, rise_time=0.02, fall_time=2.0)
+    nominal = np.array([20.0])
+    back = adapt_damping(np.array([10.0]), nominal, 0.0, H, p)
+    assert back[0] == pytest.approx(20.0 - 10.0 * math.exp(-H / 2.0), rel=1e-15)
+
+
 # --- the hardware station's protocol constants and the external-torque map -----------------------
 
 def test_hardware_station_speaks_drake_franka_drivers_defaults():
