@@ -514,8 +514,19 @@ wait $sim || echo "sim $?" >> {tmp_path}/rc
     match = re.match(r"serve: (\d+) commands to t = 0.300 s", out["serve.out"])
     assert match and int(match.group(1)) >= 150, out
     sim_err = out["sim.err"].strip()
-    assert sim_err.startswith("ftismc: sim-robot: no lcmt_panda_command on PANDA_COMMAND for"), out
-    assert "torque held at gravity compensation and damping, stopped" in sim_err and "\n" not in sim_err
+    assert "\n" not in sim_err, out
+    # After serve's last command sim-robot applies it, stale, until --timeout (2 s of wall time)
+    # runs out, then holds and stops. How far the arm gets under that last torque meanwhile
+    # depends on how fast sim-robot runs on the machine: fast enough, the Panda's velocity
+    # reflex stops it first (seen at t = 0.93 s, joint 2). Either way it stops with one line,
+    # exit 1, after serve's end; the hold itself is tested in process
+    # (test_new_module_formulas.py::test_sim_robot_holds_and_stops_when_the_commands_stop).
+    reflex = re.match(r"ftismc: sim-robot: reflex at t = ([0-9.]+) s: joint \d at [0-9.]+ rad/s beyond its limit", sim_err)
+    if reflex:
+        assert float(reflex.group(1)) > 0.3, out
+    else:
+        assert sim_err.startswith("ftismc: sim-robot: no lcmt_panda_command on PANDA_COMMAND for"), out
+        assert "torque held at gravity compensation and damping, stopped" in sim_err
     logs = np.load(tmp_path / "serve" / "serve.npz")
     # Idle statuses at t = 0 until sim-robot takes the first command, then one per tick.
     assert logs["t"].size == int(match.group(1)) and np.all(np.diff(logs["t"]) >= 0) and logs["t"][-1] == 0.3
