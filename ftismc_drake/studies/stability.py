@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
 
 from ftismc_drake.runs import store
 from ftismc_drake.runs.io import atomic_write_text, save_figure
@@ -123,12 +124,11 @@ def cell_overrides(cell: Cell, d: int, duration: float, human_damping: float = H
     )
 
 
-def start_position(scenario: Scenario) -> list[float]:
-    """x(0) in the task's coordinates: where arm.q0 puts the end effector (zero when
-    arm.task_origin is empty, which measures x from there)."""
+def start_position(scenario: Scenario, plant: MultibodyPlant) -> list[float]:
+    """x(0) in the task's coordinates: where arm.q0 puts the end effector of `plant` (the
+    scenario's model; zero when arm.task_origin is empty, which measures x from there)."""
     if not scenario.arm.task_origin:
         return [0.0] * scenario.task_dim
-    plant = make_model_plant(scenario.arm.model)
     task = task_selection(scenario, plant)
     return [float(v) for v in TaskKinematics(plant, task).position(np.asarray(scenario.arm.q0, dtype=float))]
 
@@ -138,9 +138,9 @@ def cell_scenario(base: Scenario, cell: Cell, spec: StudySpec) -> Scenario:
     # The arm at rest at its reference: with radius 0, x_d is the trajectory's centre, which on
     # panda.yaml and ur5.yaml is the circle's centre, 0.1 m from where q0 puts the tool (their
     # circle starts at centre - r e1 = x(0)); the first map's Panda cells jumped there at 2.2 m/s.
-    scenario.trajectory.center = start_position(scenario)
-    scenario.arm.v0 = []
     plant = make_model_plant(scenario.arm.model)
+    scenario.trajectory.center = start_position(scenario, plant)
+    scenario.arm.v0 = []
     if not scenario.arm.velocity_limit and not np.all(np.isfinite(model_limits(plant).velocity)):
         # An arm without rate limits (the paper's) would integrate a diverging loop to its end at
         # ever smaller steps (a K_h = 10000 N/m cell ran > 6 min CPU); the reflex stops it instead.

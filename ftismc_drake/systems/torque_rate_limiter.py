@@ -38,6 +38,11 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
 
+def limit_rate(command: np.ndarray, last: np.ndarray, step: np.ndarray) -> np.ndarray:
+    """libfranka's limitRate: clamp(tau_cmd, tau_{k-1} - r T, tau_{k-1} + r T), step = r T (N m)."""
+    return np.clip(command, last - step, last + step)
+
+
 @dataclass(frozen=True)
 class RateStatistics:
     """What a limiter saw over the samples that ended: per joint, the peak requested rate over
@@ -84,7 +89,7 @@ class TorqueRateLimiter(LeafSystem):
         """(tau_cmd, tau_{k-1}, the limited torque) of the sample the context is in."""
         u = self._input.Eval(context)
         last = context.get_discrete_state(self._state).value()[: self._n]
-        return u, last, np.clip(u, last - self._step, last + self._step)
+        return u, last, limit_rate(u, last, self._step)
 
     def _output(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(self._limit(context)[2])

@@ -28,6 +28,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
 from ftismc_drake.systems.task_space import TaskState
+from ftismc_drake.systems.torque_rate_limiter import limit_rate
 
 
 class ClippedAcceleration(LeafSystem):
@@ -69,12 +70,12 @@ class ClippedAcceleration(LeafSystem):
         tau = self._tau.Eval(context)
         if self._step is not None:
             last = context.get_discrete_state(self._last).value()
-            tau = np.clip(tau, last - self._step, last + self._step)
+            tau = limit_rate(tau, last, self._step)
         return np.clip(tau, -self.limit, self.limit)
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         tau, last = self._tau.Eval(context), context.get_discrete_state(self._last).value()
-        discrete_state.set_value(self._last, np.clip(tau, last - self._step, last + self._step))
+        discrete_state.set_value(self._last, limit_rate(tau, last, self._step))
 
     def _calc(self, context: Context, output: BasicVector) -> None:
         tau = self._tau.Eval(context)
