@@ -10,21 +10,23 @@ contact onsets after it (bounces: the tool left the table and came back), the co
 the held push (its standard deviation over the samples in the push's hold window, after 20 ms
 smoothing: the controller's per-sample switching is not a bounce), the end effector's speed
 RMS over the hold window's last second against the second before (growing: unstable), and the
-largest joint torque. Rows go to DIR/contact_<scenario>.jsonl (one per finished run, so a
-rerun skips what is done), a table to DIR/contact_<scenario>.md.
+largest joint torque. Each run is saved in the run store under DIR/runs/<scenario>/ (a rerun
+reuses every run whose scenario and code are unchanged, and an interrupted study resumes where it
+stopped); the rows are computed from the saved logs into DIR/contact_<scenario>.md, written
+atomically.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from ftismc_drake.runs.simulate import simulate
-from ftismc_drake.station.scenario import apply_overrides, load_scenario
+from ftismc_drake.runs import store
+from ftismc_drake.runs.io import atomic_write_text
+from ftismc_drake.station.scenario import Scenario, apply_overrides, dump_scenario, load_scenario
 
 
 def smooth(x: np.ndarray, width: int = 20) -> np.ndarray:
@@ -38,12 +40,13 @@ def speed_rms(t: np.ndarray, x: np.ndarray, lo: float, hi: float) -> float:
     return float(np.sqrt(np.mean(np.sum(xdot[:, w] ** 2, axis=0)))) if w.any() else float("nan")
 
 
-def one(scenario_name: str, controller: str, stiffness: float, extra: str) -> dict:
+def cell_scenario(scenario_name: str, stiffness: float, extra: str) -> Scenario:
     s = apply_overrides(load_scenario(scenario_name), "{environment: {table: {stiffness: %g}}}" % stiffness)
-    if extra:
-        s = apply_overrides(s, extra)
-    r = simulate(s, controller)
-    out, logs = r.summary, r.logs
+    return apply_overrides(s, extra) if extra else s
+
+
+def row(s: Scenario, controller: str, stiffness: float, saved: store.Saved) -> dict:
+    out, logs = saved.summary, saved.log()
     t = logs["t"]
     h = s.human
     hold = (h.t_on + h.ramp, h.t_off - h.ramp)  # the push at its peak
@@ -84,24 +87,19 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--stiffness", default="1e4,1e5")
     p.add_argument("--controllers", default="ctc,ismc_bsp,ftismc_bsp")
     p.add_argument("--set", default="", help="YAML overrides applied after the stiffness")
+    p.add_argument("--workers", type=int, default=1, help="parallel simulation processes")
     p.add_argument("--out", type=Path, default=Path("results/contact"))
     a = p.parse_args(argv)
-    a.out.mkdir(parents=True, exist_ok=True)
     stem = Path(a.scenario).stem
-    rows_path = a.out / f"contact_{stem}.jsonl"
-    rows = [json.loads(line) for line in rows_path.read_text().splitlines()] if rows_path.exists() else []
-    done = {(r["controller"], r["stiffness"]) for r in rows}
-    for k in [float(v) for v in a.stiffness.split(",")]:
-        for c in a.controllers.split(","):
-            if (c, k) in done:
-                continue
-            print(f"{c} at {k:g} N/m ...", file=sys.stderr, flush=True)
-            row = one(a.scenario, c, k, a.set)
-            rows.append(row)
-            with rows_path.open("a") as f:
-                f.write(json.dumps(row) + "\n")
-    (a.out / f"contact_{stem}.md").write_text(table(rows))
-    print(table(rows))
+    cells = [(c, k, cell_scenario(a.scenario, k, a.set))
+             for k in [float(v) for v in a.stiffness.split(",")] for c in a.controllers.split(",")]
+    runs = [store.Run(dump_scenario(s), c, a.out / "runs" / stem / f"{c}_{k:g}") for c, k, s in cells]
+    where = {run.key: f"{c} at {k:g} N/m" for run, (c, k, _s) in zip(runs, cells)}
+    saved = store.run_all(runs, workers=a.workers, say=lambda line: print(line, file=sys.stderr, flush=True),
+                          label=lambda run: where[run.key])
+    text = table([row(s, c, k, one) for (c, k, s), one in zip(cells, saved)])
+    atomic_write_text(a.out / f"contact_{stem}.md", text)
+    print(text)
     return 0
 
 
