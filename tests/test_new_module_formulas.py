@@ -831,11 +831,13 @@ def test_sim_robot_applies_one_command_per_tick_and_ends_on_the_duration():
     # The first status is idle (the world waits at t = 0 for a command), the rest in motion.
     assert answered[0] == (0.0, status.kIdle) and all(mode == status.kMove for _, mode in answered[1:])
     assert [t for t, _ in answered] == pytest.approx(h * np.arange(len(answered)), abs=1e-12) and len(answered) == 20
-    # The same loop as the in-process run, to serve's measured accuracy (test_robot.py).
+    # The same loop as the in-process run, bit for bit (test_robot.py): sim-robot's own loop,
+    # its link a Drake system inside its simulator's step.
     reference = simulate(s, "ctc")
-    x = np.array(result.x).T
     k = np.searchsorted(reference.logs["t"], np.array(result.t) - 1e-9)
-    assert np.max(np.abs(x - reference.logs["x"][:, k])) < 2e-5
+    np.testing.assert_array_equal(np.array(result.t), reference.logs["t"][k])
+    np.testing.assert_array_equal(np.array(result.q).T, reference.logs["q"][:, k])
+    np.testing.assert_array_equal(np.array(result.x).T, reference.logs["x"][:, k])
 
 
 def test_sim_robot_holds_and_stops_when_the_commands_stop():

@@ -340,6 +340,51 @@ def test_serve_refuses_a_controller_it_cannot_step_per_status():
     Server(panda(1.0, [observer.replace("500.0", "1000.0")]), "ctc")  # at the controller's rate it runs
 
 
+def test_sim_robot_driven_by_its_link_takes_one_integrator_step_per_tick_and_the_same_samples():
+    """`SimRobot` with a `CommandLink` (sim_robot's loop) against the same robot driven by hand
+    (step, settle, status): the exchange runs once per tick at t_k, inside one AdvanceTo, after
+    the robot's estimate of t_k; its statuses carry the hand-driven robot's q, v and tau_ext bit
+    for bit, with 3 derivative evaluations per tick (RK3's one step) where by hand there are 6
+    (AdvancePendingEvents adds a step of length zero). Its joint_torque is the torque applied
+    over the period just ended (here rate-limited: a 10 N m step at 1 N m per sample), where
+    by hand it was the limiter's output for that command once its state had moved on."""
+    s = panda(0.01)
+    step = np.zeros(7)
+    step[0] = 10.0
+    sent, linked_status = [], []
+
+    def exchange():
+        linked_status.append(linked.status(lcmt_panda_status.kMove))
+        sent.append(linked.hold_torque() + step)
+        return sent[-1]
+
+    linked = SimRobot(s, exchange)
+    applied = []  # the limiter's output over each period, read at its end
+    evaluations = linked.simulator.get_integrator().get_num_derivative_evaluations()
+    for _ in range(5):
+        linked.advance()
+        applied.append(linked._measured.Eval(linked.context).copy())
+    per_tick = (linked.simulator.get_integrator().get_num_derivative_evaluations() - evaluations) / 5
+    assert len(sent) == 5 and per_tick == 3
+    by_hand = SimRobot(s)
+    by_hand.settle()
+    hand_status, evaluations = [], by_hand.simulator.get_integrator().get_num_derivative_evaluations()
+    for tau in sent:
+        hand_status.append(by_hand.status(lcmt_panda_status.kMove))
+        by_hand.step(tau)
+        by_hand.settle()
+    assert (by_hand.simulator.get_integrator().get_num_derivative_evaluations() - evaluations) / 5 == 6
+    for a, b in zip(linked_status, hand_status):
+        assert a.robot_utime == b.robot_utime
+        for field in ("joint_position", "joint_velocity", "joint_torque_external", "joint_torque_desired"):
+            assert getattr(a, field) == getattr(b, field), field
+    assert max(abs(v) for msg in linked_status[2:] for v in msg.joint_torque_external) > 0  # the estimate moves
+    for k in range(1, 5):
+        np.testing.assert_array_equal(linked_status[k].joint_torque, applied[k - 1])
+        assert linked_status[k].joint_torque[0] - linked_status[k - 1].joint_torque[0] == pytest.approx(1.0, abs=0.05)
+        assert hand_status[k].joint_torque[0] - applied[k - 1][0] == pytest.approx(1.0, abs=0.05)
+
+
 def test_sim_robot_behind_its_clock_does_not_catch_up_in_a_burst(monkeypatch):
     """Ticks that take 3 ms to simulate are published as soon as they are done (late); once the
     ticks are fast again the statuses go out at 1 kHz from there, never a burst of the backlog."""
@@ -348,16 +393,18 @@ def test_sim_robot_behind_its_clock_does_not_catch_up_in_a_burst(monkeypatch):
     slow = {"ticks": 0}
 
     class SlowRobot(robot_module.SimRobot):
-        """Its clock without its physics: 3 ms per tick for 10 ticks, then next to nothing."""
+        """Its clock and its link without its physics: 3 ms per tick for 10 ticks, then next
+        to nothing."""
 
-        def step(self, tau):
+        def advance(self):
             slow["ticks"] += 1
+            self.exchange()
             if slow["ticks"] <= 10:
                 time.sleep(3e-3)
             self.context.SetTime(self.context.get_time() + self.period)
 
-        def settle(self):
-            pass
+        def finish(self):
+            self.exchange()
 
     monkeypatch.setattr(robot_module, "SimRobot", SlowRobot)
     lcm = DrakeLcm("memq://")

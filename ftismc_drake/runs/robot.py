@@ -21,7 +21,7 @@ import numpy as np
 from drake import lcmt_panda_command, lcmt_panda_status
 from pydrake.lcm import DrakeLcm
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import Context, DiagramBuilder, DiscreteValues, EventStatus, LeafSystem
 from pydrake.systems.lcm import _Serializer_
 
 from ftismc_drake.runs.simulate import initial_state
@@ -364,7 +364,8 @@ class SimRobotResult:
     answer came later (or not at all), which applied the newest command received; held: ticks at gravity compensation and damping (no valid
     command); late_ticks: ticks published more than one period late (the simulation fell behind
     real time); wall_s: the loop's wall time, s; stopped: None at the duration, else why (one
-    line). x, t: the simulated task position (truth) at each tick."""
+    line). t, q, x: the time, the joint positions and the simulated task position (truth) at
+    each tick (x computed from q after the loop)."""
 
     steps: int = 0
     wall_s: float = 0.0
@@ -374,23 +375,86 @@ class SimRobotResult:
     late_ticks: int = 0
     stopped: str | None = None
     t: list = field(default_factory=list)
+    q: list = field(default_factory=list)
     x: list = field(default_factory=list)
+
+
+class CommandLink(LeafSystem):
+    """The robot's end of the LCM link as a sampled Drake system: at each sample t_k = k h (a
+    periodic discrete update, period h, offset 0, as the station's own samples), `exchange()`
+    publishes the status of t_k and returns the command that answers it, which the output holds
+    over [t_k, t_{k+1}) (a zero-order hold of the commands; drake-franka-driver holds each
+    command until the next).
+
+    Drake handles the station's unrestricted update (the robot's estimate r_k) before the
+    discrete ones, and the discrete ones of an instant from the values before any of them: the
+    status sees r_k, and the rate limiter's update the command of the period just ended. So one
+    `AdvanceTo(t_{k+1})` takes the sample, the exchange and the integration over the period in
+    order, where a status between `AdvancePendingEvents` and `AdvanceTo` cost one integrator step
+    of length zero per tick (three derivative evaluations, docs/robot.md).
+
+    exchange: returns the torque to hold (n), N m, or None to stop there (the simulator returns
+        before integrating, reached termination; the output keeps the last command).
+    Output `torque`: the command held (n), N m.  State: that command; `initial` before the first.
+    """
+
+    def __init__(self, n: int, period: float, initial: np.ndarray, exchange: Callable[[], np.ndarray | None]):
+        super().__init__()
+        if not (math.isfinite(period) and period > 0):
+            raise ValueError(f"CommandLink: period must be > 0 s, got {period}")
+        start = np.asarray(initial, dtype=float)
+        if start.shape != (n,):
+            raise ValueError(f"CommandLink: initial must have {n} torques, got {start.shape}")
+        self._exchange = exchange
+        self._held = self.DeclareDiscreteState(start)
+        self.DeclareVectorOutputPort("torque", n, lambda c, o: o.SetFromVector(c.get_discrete_state(self._held).value()),
+                                     {self.discrete_state_ticket(self._held)})
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+
+    def _update(self, context: Context, discrete_state: DiscreteValues) -> EventStatus | None:
+        tau = self._exchange()
+        if tau is None:
+            return EventStatus.ReachedTermination(self, "the link stopped")
+        discrete_state.set_value(self._held, tau)
+        return None
 
 
 class SimRobot:
     """The station of a scenario (arm, person, disturbance, the robot's torque estimate) as a
-    torque-controlled Panda: `status(t)` is the lcmt_panda_status at t, `step(tau)` applies tau
-    for one period."""
+    torque-controlled Panda: `status(mode)` is the lcmt_panda_status now.
 
-    def __init__(self, scenario: Scenario):
+    Driven by hand (`exchange` None): `step(tau)` applies tau for one period, `settle()` then
+    takes the sample's events (the station alone, its torque input fixed; for a loop in which
+    another end drives, e.g. serve's over memq:// in one process). Driven by its link
+    (`exchange` given, `sim_robot`'s loop): a `CommandLink` feeds the torque, and `advance()`
+    takes the sample, the exchange and the period in one `AdvanceTo`; `finish()` takes the last
+    sample (its exchange returns None)."""
+
+    def __init__(self, scenario: Scenario, exchange: Callable[[], np.ndarray | None] | None = None):
         scenario.validate()
         if scenario.control.mode != "discrete":
             raise ConfigError("control.mode", "sim-robot runs a sampled robot: use discrete")
         self.scenario = scenario
         self.period = 1.0 / scenario.control.rate_hz
-        self.diagram, self.station = make_station(scenario)
+        self.exchange = exchange
+        station_diagram, self.station = make_station(scenario)
         self.plant = self.station.plant
         self.n = self.plant.num_velocities()
+        commanded = self.station.port_name(TORQUE_COMMANDED)
+        link = None
+        if exchange is None:
+            self.diagram = station_diagram
+        else:
+            builder = DiagramBuilder()
+            builder.AddNamedSystem("station", station_diagram)
+            link = builder.AddNamedSystem("command_link", CommandLink(self.n, self.period, np.zeros(self.n), exchange))
+            builder.Connect(link.get_output_port(), station_diagram.GetInputPort(commanded))
+            for i in range(station_diagram.num_output_ports()):
+                port = station_diagram.get_output_port(i)
+                builder.ExportOutput(port, port.get_name())
+            builder.ExportOutput(link.get_output_port(), commanded)
+            self.diagram = builder.Build()
+            self.diagram.set_name(f"sim_robot_{scenario.name}")
         self.simulator = Simulator(self.diagram)
         ApplySimulatorConfig(scenario.simulator, self.simulator)
         self.simulator.set_target_realtime_rate(0.0)  # sim-robot's own loop keeps the time
@@ -400,7 +464,8 @@ class SimRobot:
             sensor.seed_noise(self.context)
         self.plant_context = self.plant.GetMyMutableContextFromRoot(self.context)
         self.plant.SetPositionsAndVelocities(self.plant_context, initial_state(scenario, self.n))
-        self._tau_in = self.diagram.GetInputPort(self.station.port_name(TORQUE_COMMANDED))
+        # The torque commanded now: the fixed input, or the link's hold.
+        self._tau_in = self.diagram.GetInputPort(commanded) if link is None else self.diagram.GetOutputPort(commanded)
         self._state = self.diagram.GetOutputPort(self.station.port_name(STATE))
         self._measured = self.diagram.GetOutputPort(self.station.port_name(TORQUE_MEASURED))
         ext = self.station.port_name(TORQUE_EXTERNAL)
@@ -408,7 +473,11 @@ class SimRobot:
         # drake-franka-driver's damping on the Panda; on another arm (never driven over this
         # protocol) 10 N m s/rad per joint.
         self.damping = np.asarray(HOLD_DAMPING if self.n == len(HOLD_DAMPING) else [10.0] * self.n)
-        self._tau_in.FixValue(self.context, self.hold_torque())
+        self._velocity_limit = np.asarray(self.station.limits.velocity, dtype=float)
+        if link is None:
+            self._tau_in.FixValue(self.context, self.hold_torque())
+        else:
+            link.GetMyMutableContextFromRoot(self.context).SetDiscreteState(self.hold_torque())
         self.simulator.Initialize()
 
     def hold_torque(self) -> np.ndarray:
@@ -442,7 +511,19 @@ class SimRobot:
         self.simulator.AdvancePendingEvents()
 
     def step(self, tau: np.ndarray) -> None:
+        """Driven by hand: tau over the period from now (then `settle`)."""
         self._tau_in.FixValue(self.context, np.asarray(tau, dtype=float))
+        self._to_next_tick()
+
+    def advance(self) -> None:
+        """Driven by its link: the sample now (the estimate, the exchange), then the period."""
+        self._to_next_tick()
+
+    def finish(self) -> None:
+        """Driven by its link: the last sample (its exchange publishes the last status)."""
+        self.simulator.AdvancePendingEvents()
+
+    def _to_next_tick(self) -> None:
         # To the next tick at exactly k h, where Drake's periodic events fall (t + h is an ulp
         # off for some k, which adds a step of an ulp and moves the integration off the
         # in-process run's).
@@ -452,11 +533,15 @@ class SimRobot:
         """The Panda's velocity reflex: a joint beyond its velocity limit stops the robot (the
         model's limits, or arm.velocity_limit)."""
         v = np.abs(self._state.Eval(self.context)[self.n:])
-        over = v / np.asarray(self.station.limits.velocity, dtype=float)
+        over = v / self._velocity_limit
+        if not (over > 1.0).any():
+            return None
         j = int(np.argmax(over))
-        if over[j] > 1.0:
-            return f"joint {j + 1} at {v[j]:.3g} rad/s beyond its limit {self.station.limits.velocity[j]:g} rad/s"
-        return None
+        return f"joint {j + 1} at {v[j]:.3g} rad/s beyond its limit {self.station.limits.velocity[j]:g} rad/s"
+
+    def positions(self) -> np.ndarray:
+        """q now (a copy)."""
+        return self._state.Eval(self.context)[: self.n].copy()
 
     def task_position(self) -> np.ndarray:
         return self.station.kinematics.position(self._state.Eval(self.context)[: self.n])
@@ -482,75 +567,79 @@ def sim_robot(scenario: Scenario, link: LinkConfig | None = None, duration: floa
     realtime = realtime and not lockstep
     link = link or LinkConfig()
     duration = scenario.duration if duration is None else float(duration)
-    robot = SimRobot(scenario)
     lcm = lcm or DrakeLcm(link.lcm_url)
     inbox = _Inbox(lcm, link.command_channel)
     result = SimRobotResult()
-    h = robot.period
-    started, last, last_time = False, None, None
-    begin = time.perf_counter()
-    tick_wall = begin
-    while True:
-        now = time.perf_counter()
-        if not started and now - begin > link.first_timeout:
-            result.stopped = f"no {COMMAND_MESSAGE} on {link.command_channel} within {link.first_timeout:g} s: stopped"
-            break
-        if realtime and now < tick_wall:
-            time.sleep(tick_wall - now)
+    h = 1.0 / scenario.control.rate_hz
+    started, ended, last, last_time = False, False, None, None
+    begin = tick_wall = 0.0
+
+    def exchange() -> np.ndarray | None:
+        """At each sample, inside the simulator's step (`CommandLink`): this sample's status
+        out, paced, and the torque for the period back; None: stop here."""
+        nonlocal started, ended, last, last_time, tick_wall
+        while True:  # at t = 0, idle statuses until the first command
             now = time.perf_counter()
-        if realtime and now - tick_wall > h:
-            # More than a period behind its clock (a tick that took longer than h to simulate,
-            # or a stall): publish now and pace the next tick from here, never a backlog of
-            # ticks in a burst. The robot's time then runs slower than the wall's; each
-            # status's deadline still starts at its own publication.
-            result.late_ticks += started
-            tick_wall = now
-        if started:
-            robot.settle()
-        msg = robot.status(lcmt_panda_status.kMove if started else lcmt_panda_status.kIdle)
-        stamp = time.perf_counter()
-        msg.utime = int(time.time() * 1e6)
-        lcm.Publish(link.status_channel, msg.encode())
-        if robot.context.get_time() >= duration - 0.5 * h:
-            break  # the last status, at the duration: the controller ends on it
-        # From the stamp serve's `age` also starts at, not from whenever this process runs next.
-        deadline = stamp + (link.timeout if lockstep and started else h)
-        answer = None
-        while answer is None:
-            data = _wait(lcm, inbox, max(deadline - time.perf_counter(), 1e-4))
-            if data is None:
-                break
-            command = lcmt_panda_command.decode(data)
-            check_command(command, robot.n)
-            last, last_time = command, time.perf_counter()
-            if command.utime == msg.utime:
-                if started and last_time > deadline:
-                    # Received after its deadline (this process woke late: LCM does not say
-                    # when it arrived): applied now, counted as late, never as in time.
+            if not started and now - begin > link.first_timeout:
+                result.stopped = f"no {COMMAND_MESSAGE} on {link.command_channel} within {link.first_timeout:g} s: stopped"
+                return None
+            if realtime and now < tick_wall:
+                time.sleep(tick_wall - now)
+                now = time.perf_counter()
+            if realtime and now - tick_wall > h:
+                # More than a period behind its clock (a tick that took longer than h to simulate,
+                # or a stall): publish now and pace the next tick from here, never a backlog of
+                # ticks in a burst. The robot's time then runs slower than the wall's; each
+                # status's deadline still starts at its own publication.
+                result.late_ticks += started
+                tick_wall = now
+            msg = robot.status(lcmt_panda_status.kMove if started else lcmt_panda_status.kIdle)
+            stamp = time.perf_counter()
+            msg.utime = int(time.time() * 1e6)
+            lcm.Publish(link.status_channel, msg.encode())
+            if robot.context.get_time() >= duration - 0.5 * h:
+                ended = True  # the last status, at the duration: the controller ends on it
+                return None
+            # From the stamp serve's `age` also starts at, not from whenever this process runs next.
+            deadline = stamp + (link.timeout if lockstep and started else h)
+            answer = None
+            while answer is None:
+                data = _wait(lcm, inbox, max(deadline - time.perf_counter(), 1e-4))
+                if data is None:
                     break
-                answer = command
-        if not started:
-            if answer is None:
-                tick_wall = max(tick_wall + h, time.perf_counter())
-                continue
-            started = True
-            robot.settle()
+                command = lcmt_panda_command.decode(data)
+                check_command(command, robot.n)
+                last, last_time = command, time.perf_counter()
+                if command.utime == msg.utime:
+                    if started and last_time > deadline:
+                        # Received after its deadline (this process woke late: LCM does not say
+                        # when it arrived): applied now, counted as late, never as in time.
+                        break
+                    answer = command
+            if started:
+                break
+            if answer is not None:
+                started = True
+                break
+            tick_wall = max(tick_wall + h, time.perf_counter())
         silent = time.perf_counter() - last_time
-        if answer is not None:
-            tau = answer.joint_torque
-            result.commanded += 1
-        elif last is not None and silent <= link.timeout:
-            tau = last.joint_torque
-            result.late_commands += 1
-        else:
-            tau = robot.hold_torque()
-            result.held += 1
         if silent > link.timeout:
+            result.held += 1
             result.stopped = (f"no {COMMAND_MESSAGE} on {link.command_channel} for {silent:.3g} s at "
                               f"t = {robot.context.get_time():.3f} s: torque held at gravity compensation and damping, stopped")
-            robot.step(robot.hold_torque())
+            return robot.hold_torque()  # over this period, then the loop stops
+        if answer is not None:
+            result.commanded += 1
+            return np.asarray(answer.joint_torque, dtype=float)
+        result.late_commands += 1
+        return np.asarray(last.joint_torque, dtype=float)
+
+    robot = SimRobot(scenario, exchange)
+    begin = tick_wall = time.perf_counter()
+    while True:
+        robot.advance()  # the sample's estimate, its status and command (exchange), then 1 ms
+        if ended or result.stopped:
             break
-        robot.step(tau)
         result.steps += 1
         reflex = robot.reflex()
         if reflex:
@@ -560,7 +649,11 @@ def sim_robot(scenario: Scenario, link: LinkConfig | None = None, duration: floa
             lcm.Publish(link.status_channel, msg.encode())
             break
         result.t.append(robot.context.get_time())
-        result.x.append(robot.task_position())
+        result.q.append(robot.positions())  # x after the loop: the tick does only what the next needs
         tick_wall += h
+        if robot.context.get_time() >= duration - 0.5 * h:
+            robot.finish()  # the last sample: its status
+            break
     result.wall_s = time.perf_counter() - begin
+    result.x = [robot.station.kinematics.position(q) for q in result.q]
     return result

@@ -251,14 +251,15 @@ def robot_observer(scenario: Scenario, task: TaskSelection) -> MomentumObserver:
     the robot's tau_ext_hat_filtered; here a momentum observer on the maker's model of the arm
     (no mass or length error: those are the controller's model's), with sensing.observer's
     gains and rate. Sampled, it forms r_k at t_k before the controller samples (`sample_first`):
-    a robot's status carries the estimate of its own instant."""
+    a robot's status carries the estimate of its own instant. It reports the residual only (as
+    the status does), so it forms no task force."""
     o = scenario.sensing.observer
     robot_model = make_model_plant(scenario.arm.model)
     n = robot_model.num_velocities()
     if len(o.gain) not in (1, n):
         raise ConfigError("sensing.observer.gain", f"must have 1 or {n} entries for {scenario.arm.model}, got {len(o.gain)}")
     return MomentumObserver(robot_model, task, o.gain, period=1.0 / o.rate_hz if o.rate_hz > 0 else 0.0,
-                            sample_first=True)
+                            sample_first=True, force_estimate=False)
 
 
 def add_actuation(builder: DiagramBuilder, scenario: Scenario, plant: MultibodyPlant,

@@ -40,7 +40,8 @@ from pydrake.systems.framework import BasicVector, Context, DiscreteValues, Leaf
 
 def limit_rate(command: np.ndarray, last: np.ndarray, step: np.ndarray) -> np.ndarray:
     """libfranka's limitRate: clamp(tau_cmd, tau_{k-1} - r T, tau_{k-1} + r T), step = r T (N m)."""
-    return np.clip(command, last - step, last + step)
+    # min(max(.)) is np.clip's own arithmetic, without its Python dispatch (called per sample).
+    return np.minimum(np.maximum(command, last - step), last + step)
 
 
 @dataclass(frozen=True)

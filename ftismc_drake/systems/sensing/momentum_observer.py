@@ -56,9 +56,10 @@ class ArmMomentumModel:
 
     def _declare_sampled(self, n: int, d: int, sample_first: bool = False) -> None:
         """A sampled observer's state [z; r; f_hat; t of the last sample], its events and its two
-        held outputs, `residual` (n) and `force_estimate` (d). The subclass defines `_sample`
-        (a discrete update) and, for `sample_first`, `_sample_first` (an unrestricted update,
-        which Drake runs before the discrete updates of the same instant)."""
+        held outputs, `residual` (n) and `force_estimate` (d; none for d = 0, and no f_hat in
+        the state). The subclass defines `_sample` (a discrete update) and, for `sample_first`,
+        `_sample_first` (an unrestricted update, which Drake runs before the discrete updates of
+        the same instant)."""
         self._discrete = self.DeclareDiscreteState(2 * n + d + 1)
         # Offset 0, as the controller's samples: event times computed from another offset
         # can differ from them by a rounding error, and a torque that changes exactly at
@@ -72,7 +73,8 @@ class ArmMomentumModel:
         ticket = {self.discrete_state_ticket(self._discrete)}
         held = lambda lo, hi: lambda c, o: o.SetFromVector(c.get_discrete_state(self._discrete).value()[lo:hi])  # noqa: E731
         self.DeclareVectorOutputPort("residual", n, held(n, 2 * n), prerequisites_of_calc=ticket)
-        self.DeclareVectorOutputPort("force_estimate", d, held(2 * n, 2 * n + d), prerequisites_of_calc=ticket)
+        if d:
+            self.DeclareVectorOutputPort("force_estimate", d, held(2 * n, 2 * n + d), prerequisites_of_calc=ticket)
 
     def _start_sampled(self, context: Context, discrete_state: DiscreteValues) -> None:
         """A sampled observer's state at initialization: [p(0) = M(q0) v0; zeros; t0] (its
@@ -108,6 +110,9 @@ class MomentumObserver(LeafSystem, ArmMomentumModel):
     period: sample period, s (0: continuous).
     with_known_torque: declare Input `known_torque` (n), a modelled joint torque (e.g. a
         friction model) that is not to be reported as external.
+    force_estimate: False: no `force_estimate` output, and f_hat is never computed (the
+        robot's own estimator, whose status carries the residual only: f_hat's pseudo-inverse
+        was ~40 % of its sample's CPU, docs/robot.md).
     sample_first: sampled only: take the sample at t_k before every other discrete update at
         t_k (a Drake unrestricted update, which the simulator handles first), so a sampled
         controller reads r_k at t_k, as a robot's controller reads the status the robot formed
@@ -117,12 +122,13 @@ class MomentumObserver(LeafSystem, ArmMomentumModel):
     Input  `plant_state`: [q; v] measured.
     Input  `generalized_force`: tau (n), the joint torque the actuators apply, N m.
     Output `residual`: r (n), N m.
-    Output `force_estimate`: f_hat (d), N.
-    State: z (n), N m s (continuous); sampled: [z; r_k; f_hat_k; t_k] (discrete).
+    Output `force_estimate`: f_hat (d), N (unless `force_estimate` is False).
+    State: z (n), N m s (continuous); sampled: [z; r_k; f_hat_k; t_k] (discrete; [z; r_k; t_k]
+        without the force estimate).
     """
 
     def __init__(self, plant: MultibodyPlant, task: TaskSelection, gain, with_known_torque: bool = False,
-                 period: float = 0.0, sample_first: bool = False):
+                 period: float = 0.0, sample_first: bool = False, force_estimate: bool = True):
         super().__init__()
         n = self._init_model(plant, task)
         gain = np.asarray(gain, dtype=float).ravel()
@@ -136,14 +142,16 @@ class MomentumObserver(LeafSystem, ArmMomentumModel):
         self._state = self.DeclareVectorInputPort("plant_state", 2 * n)
         self._tau = self.DeclareVectorInputPort("generalized_force", n)
         self._known = self.DeclareVectorInputPort("known_torque", n) if with_known_torque else None
-        d = task.dim
+        d = task.dim if force_estimate else 0
+        self._with_force = bool(force_estimate)
         if self.period > 0:
             self._declare_sampled(n, d, sample_first)
             return
         self.DeclareContinuousState(n)
         prerequisites = {self.xc_ticket(), self._state.ticket()}
         self.DeclareVectorOutputPort("residual", n, self._calc_residual, prerequisites_of_calc=prerequisites)
-        self.DeclareVectorOutputPort("force_estimate", d, self._calc_force, prerequisites_of_calc=prerequisites)
+        if d:
+            self.DeclareVectorOutputPort("force_estimate", d, self._calc_force, prerequisites_of_calc=prerequisites)
         self.DeclareInitializationUnrestrictedUpdateEvent(self._start)
 
     def _start(self, context: Context, state: State) -> None:
@@ -163,6 +171,8 @@ class MomentumObserver(LeafSystem, ArmMomentumModel):
         t = context.get_time()
         z = held[:n] + (t - held[-1]) * self.momentum_rate(context, qv, held[n : 2 * n])
         r = self.gain * (self.momentum(qv) - z)
+        if not self._with_force:
+            return np.concatenate([z, r, [t]])
         return np.concatenate([z, r, self.force_from_residual(qv[:n], r), [t]])
 
     def _residual(self, context: Context) -> np.ndarray:
