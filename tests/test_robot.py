@@ -504,6 +504,25 @@ def test_sim_robot_refuses_a_command_that_is_not_torque_mode():
         check_command(command, 7)
 
 
+def test_sim_robot_raises_a_bad_command_from_inside_its_simulator_step():
+    """The command is read in the link's exchange, inside Drake's AdvanceTo: a position-mode
+    answer still reaches sim_robot's caller as the BadMessage the CLI reports (exit 2)."""
+    import ftismc_drake.runs.robot as robot_module
+
+    lcm = DrakeLcm("memq://")
+
+    def answer(data):
+        command = lcmt_panda_command()
+        command.utime = lcmt_panda_status.decode(data).utime
+        command.control_mode_expected = lcmt_panda_status.CONTROL_MODE_POSITION
+        command.num_joint_position, command.joint_position = 7, [0.0] * 7
+        lcm.Publish("PANDA_COMMAND", command.encode())
+
+    lcm.Subscribe("PANDA_STATUS", answer)
+    with pytest.raises(BadMessage, match="control_mode_expected is 1"):
+        robot_module.sim_robot(panda(0.01), LinkConfig("memq://", first_timeout=1.0, timeout=1.0), lcm=lcm, lockstep=True)
+
+
 def test_sim_robot_holds_with_gravity_compensation_and_damping():
     s = panda(1.0)
     robot = SimRobot(s)

@@ -68,6 +68,22 @@ def test_limiter_matches_limitrate_worked_by_hand_on_both_sides_of_the_boundary(
     assert stats.limited_fraction == (2 / 4, 1 / 4)  # joint 1: samples 1, 3; joint 2: sample 1
 
 
+def test_limit_rate_is_numpys_clip_to_the_last_bit():
+    """`limit_rate` computes min(max(.)) for speed: the same doubles as np.clip, on random
+    commands, exactly on either bound, at +-inf and with an infinite step (an unlimited joint)."""
+    from ftismc_drake.systems.torque_rate_limiter import limit_rate
+
+    rng = np.random.default_rng(7)
+    last, step = rng.normal(0.0, 50.0, (1000, 7)), rng.uniform(0.0, 2.0, (1000, 7))
+    command = last + rng.normal(0.0, 2.0, (1000, 7))
+    command[::3] = (last + step)[::3]  # on the upper bound
+    command[1::3] = (last - step)[1::3]  # on the lower bound
+    command[5, 2], command[6, 3], step[7, 1] = np.inf, -np.inf, np.inf
+    for u, a, r in zip(command, last, step):
+        expected = np.clip(u, a - r, a + r)
+        assert limit_rate(u, a, r).tobytes() == expected.tobytes()
+
+
 def test_a_command_within_the_limit_passes_in_the_same_sample_without_delay():
     commands = [(0.3 * k, 5.0 - 0.2 * k) for k in range(6)]
     out, stats = limiter_outputs(commands, (0.0, 5.0))
