@@ -415,7 +415,7 @@ class CommandLink(LeafSystem):
         tau = self._exchange()
         if tau is None:
             return EventStatus.ReachedTermination(self, "the link stopped")
-        discrete_state.set_value(self._held, tau)
+        discrete_state.get_mutable_vector(self._held).SetFromVector(tau)
         return None
 
 
