@@ -563,7 +563,9 @@ def sim_robot(scenario: Scenario, link: LinkConfig | None = None, duration: floa
     command is in time when it arrives within h of its own status's publication, so the
     deadline counted is the controller's. Ends at `duration` s (default the scenario's). `lockstep` waits for each
     status's answer (up to the link's timeout) instead of one period, and does not pace: the
-    two-process loop without deadlines, for a machine too slow or too loaded for 1 kHz."""
+    two-process loop without deadlines, for a machine too slow or too loaded for 1 kHz. The
+    exchange of each tick runs inside the simulator's step (`CommandLink`): one AdvanceTo per
+    tick."""
     realtime = realtime and not lockstep
     link = link or LinkConfig()
     duration = scenario.duration if duration is None else float(duration)
