@@ -262,7 +262,8 @@ def add_stabilizer(builder: DiagramBuilder, scenario: Scenario, force_port: Outp
         systems = {"instability_index": index}
         if adm.stabilizer == "lag_damping":
             velocity = builder.AddNamedSystem("port_velocity", PortVelocity(model_plant, model_task))
-            lag = builder.AddNamedSystem("lag_damping", LagDamping(d, period, read_lag(scenario, True), adm.lag_damping))
+            lag = builder.AddNamedSystem("lag_damping", LagDamping(d, period, read_lag(scenario, True), adm.lag_damping,
+                                                                    max(adm.mass)))
             builder.Connect(station.output(STATE), velocity.GetInputPort("plant_state"))
             builder.Connect(force_port, lag.GetInputPort("force"))
             builder.Connect(velocity.GetOutputPort("velocity"), lag.GetInputPort("velocity"))

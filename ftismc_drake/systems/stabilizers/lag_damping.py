@@ -16,6 +16,12 @@ increments against the port's velocity, with exponential forgetting (time consta
 (f_dot = -K_h v for a spring, so N / D is K_h), and the damping the admittance needs is
 b_req = gamma tau_l K_hat, gamma the safety factor. Only the lag's share: with tau_l = 0 (the
 true force, a sensor) b_req is zero and the admittance keeps its own damping.
+
+With a damping ratio zeta_min > 0, b_req is also at least 2 zeta_min sqrt(k_m K_hat): the damping that
+gives the admittance's mass k_m on the estimated spring K_hat that damping ratio (the same
+estimate sets the damping, as in Tsumugiwa et al. 2002), whatever the force read's lag. A stiff
+hand on a light admittance mass is a lightly damped mass-spring even with the true force (20 kg
+on 10000 N/m with 20 N s/m: zeta = 0.022), whose first swing overshoots the hand's goal.
 """
 
 from dataclasses import dataclass
@@ -23,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
-from ftismc_drake.util.validation import require_positive
+from ftismc_drake.util.validation import require_nonnegative, require_positive
 
 
 @dataclass
@@ -36,18 +42,22 @@ class LagDampingParams:
     min_speed: port speed, m/s, whose square (times T_f) floors D: at rest the slope is not
         estimated from noise.
     max_damping: cap on b_req, N s/m (what the admittance may be asked for at most).
+    damping_ratio: zeta_min (dimensionless, >= 0): b_req is at least 2 zeta_min sqrt(k_m K_hat)
+        (module docstring); 0 (the default) leaves b_req the lag's share alone.
     """
 
     safety_factor: float = 2.0
     forgetting_time: float = 0.05
     min_speed: float = 0.01
     max_damping: float = 2000.0
+    damping_ratio: float = 0.0
 
     def validate(self, prefix: str) -> None:
         require_positive(f"{prefix}.safety_factor", self.safety_factor)
         require_positive(f"{prefix}.forgetting_time", self.forgetting_time)
         require_positive(f"{prefix}.min_speed", self.min_speed)
         require_positive(f"{prefix}.max_damping", self.max_damping)
+        require_nonnegative(f"{prefix}.damping_ratio", self.damping_ratio)
 
 
 def stiffness_step(num: float, den: float, force: np.ndarray, previous: np.ndarray, velocity: np.ndarray,
@@ -60,30 +70,41 @@ def stiffness_step(num: float, den: float, force: np.ndarray, previous: np.ndarr
     return num, den, max(0.0, num / max(den, floor))
 
 
+def required_damping(stiffness: float, lag: float, mass: float, params: LagDampingParams) -> float:
+    """b_req of the module docstring for K_hat = `stiffness` (N/m), tau_l = `lag` (s) and the
+    admittance mass k_m = `mass` (kg), capped at max_damping (N s/m)."""
+    # Tsumugiwa et al. 2002: the damping from the estimated stiffness; the ratio term is the
+    # mass-spring's 2 zeta sqrt(m k).
+    ratio = 2.0 * params.damping_ratio * float(np.sqrt(mass * stiffness)) if params.damping_ratio > 0 else 0.0
+    return min(params.max_damping, max(params.safety_factor * lag * stiffness, ratio))
+
+
 class LagDamping(LeafSystem):
-    """b_req = gamma tau_l K_hat every `period` s (module docstring).
+    """b_req = max(gamma tau_l K_hat, 2 zeta_min sqrt(k_m K_hat)) every `period` s (module docstring).
 
     Input  `force` (d), N: the force the admittance reads.  Input `velocity` (d), m/s: the port's.
-    Output `damping` (1), N s/m: min(max_damping, b_req), held between samples.  Output `stiffness` (1), N/m: K_hat.
+    Output `damping` (1), N s/m: `required_damping`, held between samples.  Output `stiffness` (1), N/m: K_hat.
     Discrete state: [N; D; K_hat; f_{k-1} (d)], zero at the start.
+    `mass`: k_m, kg, for the damping-ratio term (the heaviest axis's: the ratio is least there).
     """
 
-    def __init__(self, d: int, period: float, lag: float, params: LagDampingParams):
+    def __init__(self, d: int, period: float, lag: float, params: LagDampingParams, mass: float = 0.0):
         super().__init__()
         if not period > 0:
             raise ValueError(f"LagDamping.period: must be > 0 s, got {period}")
         if not lag >= 0:
             raise ValueError(f"LagDamping.lag: must be >= 0 s, got {lag}")
+        if not mass >= 0:
+            raise ValueError(f"LagDamping.mass: must be >= 0 kg, got {mass}")
         params.validate("LagDamping")
-        self.period, self.lag, self.params = float(period), float(lag), params
+        self.period, self.lag, self.params, self.mass = float(period), float(lag), params, float(mass)
         self._force = self.DeclareVectorInputPort("force", d)
         self._velocity = self.DeclareVectorInputPort("velocity", d)
         self._state = self.DeclareDiscreteState(3 + d)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         ticket = {self.discrete_state_ticket(self._state)}
-        gain = params.safety_factor * self.lag
-        cap = params.max_damping
-        self.DeclareVectorOutputPort("damping", 1, lambda c, o: o.SetAtIndex(0, min(cap, gain * c.get_discrete_state(self._state)[2])),
+        self.DeclareVectorOutputPort("damping", 1, lambda c, o: o.SetAtIndex(0, required_damping(
+                                         c.get_discrete_state(self._state)[2], self.lag, self.mass, params)),
                                      prerequisites_of_calc=ticket)
         self.DeclareVectorOutputPort("stiffness", 1, lambda c, o: o.SetAtIndex(0, c.get_discrete_state(self._state)[2]),
                                      prerequisites_of_calc=ticket)
