@@ -103,3 +103,33 @@ def test_contact_scores_count_each_onset_and_the_static_stiffness():
     assert out["peak_contact_force"] == pytest.approx(20.0) and out["peak_penetration"] == 1e-3
     assert out["measured_contact_stiffness"] == pytest.approx(2e4)
     assert out["contact_fraction"] == pytest.approx(np.mean(depth > 0))
+
+
+def test_contact_observer_reads_the_push_and_the_table_together_at_rest():
+    # lag_damping.contact_observer with the true force: the admittance reads f_h + f_ext_hat - L f_h.
+    # At rest on the table (the static case above, 10 N down), f_ext_hat = L f_h = f_h + f_table,
+    # so it reads f_h + f_table = 0 on z, where the true force alone reads -10 N; before the
+    # push (the first samples) it reads 0, the observer and the lag starting at rest.
+    from pydrake.systems.analysis import Simulator
+
+    from ftismc_drake.runs.simulate import initial_state
+    from ftismc_drake.station.diagram import build_diagram
+    from ftismc_drake.util.validation import ConfigError
+
+    s = table(1e4, extra=", disturbance: {enabled: false}, mismatch: {joint_friction: [1.0, 1.0]}, "
+                         "human: {t_on: 0.1, ramp: 0.3, t_off: 3.0}, safety: {preflight: false}, "
+                         "admittance: {stabilizer: lag_damping, lag_damping: {contact_observer: true}}")
+    built = build_diagram(s, gravity_compensation)
+    simulator = Simulator(built.diagram)
+    root = simulator.get_mutable_context()
+    built.plant.SetPositionsAndVelocities(built.plant.GetMyMutableContextFromRoot(root), initial_state(s, 2))
+    total = built.systems["contact_force_read"]
+    read = lambda: total.get_output_port().Eval(total.GetMyContextFromRoot(root))  # noqa: E731
+    simulator.AdvanceTo(0.05)
+    np.testing.assert_allclose(read(), 0.0, atol=1e-9)
+    simulator.AdvanceTo(1.5)
+    human = built.systems["human"]
+    assert human.GetOutputPort("task_force").Eval(human.GetMyContextFromRoot(root))[1] == pytest.approx(-10.0)
+    np.testing.assert_allclose(read(), 0.0, atol=0.05)
+    with pytest.raises(ConfigError, match="contact_observer"):
+        apply_overrides(s, "{sensing: {force: observer}}").validate()

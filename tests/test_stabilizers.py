@@ -360,3 +360,32 @@ def test_lag_damping_period_and_defaults():
     # docs/stability.md's parameter list.
     p = LagDampingParams()
     assert (p.safety_factor, p.forgetting_time, p.min_speed, p.max_damping) == (2.0, 0.05, 0.01, 2000.0)
+
+
+def test_damping_ratio_floor_hand_worked_on_both_sides_of_the_lag_term():
+    # b_req = min(cap, max(gamma tau_l K, 2 zeta sqrt(k_m K))): with gamma = 2, tau_l = 0.02 s,
+    # k_m = 20 kg, zeta = 0.5 the two terms meet at 0.04 K = sqrt(20 K), K = 12500 N/m.
+    from ftismc_drake.systems.stabilizers.lag_damping import LagDamping, LagDampingParams, required_damping
+    from ftismc_drake.util.validation import ConfigError
+
+    p = LagDampingParams(safety_factor=2.0, max_damping=2000.0, damping_ratio=0.5)
+    assert required_damping(10000.0, 0.02, 20.0, p) == pytest.approx(math.sqrt(20.0 * 10000.0))  # 447 > 400
+    assert required_damping(20000.0, 0.02, 20.0, p) == pytest.approx(800.0)  # 800 > 632
+    assert required_damping(10000.0, 0.0, 20.0, p) == pytest.approx(447.2136, rel=1e-6)  # the true force: ratio alone
+    assert required_damping(1e7, 0.0, 20.0, p) == 2000.0  # the cap
+    off = LagDampingParams(safety_factor=2.0)
+    assert off.damping_ratio == 0.0 and required_damping(10000.0, 0.0, 20.0, off) == 0.0
+    assert required_damping(10000.0, 0.02, 20.0, off) == 2.0 * 0.02 * 10000.0
+    with pytest.raises(ConfigError, match="damping_ratio"):
+        LagDampingParams(damping_ratio=-0.1).validate("lag_damping")
+    with pytest.raises(ValueError, match="mass"):
+        LagDamping(1, H, 0.0, p, mass=-1.0)
+    # The system's first sample: K_hat = 2000 N/m (as above), no lag, k_m = 20: 2 0.5 sqrt(40000) = 200.
+    system = LagDamping(1, H, 0.0, p, mass=20.0)
+    simulator = Simulator(system)
+    context = simulator.get_mutable_context()
+    system.GetInputPort("velocity").FixValue(context, [0.1])
+    system.GetInputPort("force").FixValue(context, [-0.2])
+    simulator.AdvanceTo(0.5 * H)
+    assert system.GetOutputPort("stiffness").Eval(context)[0] == pytest.approx(2000.0)
+    assert system.GetOutputPort("damping").Eval(context)[0] == pytest.approx(200.0)

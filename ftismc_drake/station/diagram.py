@@ -15,7 +15,7 @@ import numpy as np
 from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder, InputPort, OutputPort, System
-from pydrake.systems.primitives import LogVectorOutput, Multiplexer, VectorLogSink
+from pydrake.systems.primitives import Adder, FirstOrderLowPassFilter, Gain, LogVectorOutput, Multiplexer, VectorLogSink
 
 from ftismc_drake.arms.plant import JointLimits, make_model_plant, model_limits
 from ftismc_drake.arms.urdf import ArmLoadReport
@@ -169,6 +169,18 @@ def wire_observer(builder: DiagramBuilder, station: StationPorts, name: str, obs
     return observer
 
 
+def momentum_observer(scenario: Scenario, station: StationPorts, model_plant: MultibodyPlant,
+                      model_task: TaskSelection) -> MomentumObserver:
+    """The momentum observer of sensing.observer (gain, rate, disturbance subtraction)."""
+    o = scenario.sensing.observer
+    n = model_plant.num_velocities()
+    if len(o.gain) not in (1, n):
+        raise ConfigError("sensing.observer.gain", f"must have 1 or {n} entries for {scenario.arm.model}, got {len(o.gain)}")
+    known = o.subtract_disturbance and station.has_output(DISTURBANCE)
+    return MomentumObserver(model_plant, model_task, o.gain, with_known_torque=known,
+                            period=1.0 / o.rate_hz if o.rate_hz > 0 else 0.0)
+
+
 def add_sensing(builder: DiagramBuilder, scenario: Scenario, station: StationPorts,
                 model_plant: MultibodyPlant, model_task: TaskSelection) -> tuple[OutputPort, dict]:
     """The force the admittance filter reads (sensing.force) and the systems that make it on
@@ -182,13 +194,8 @@ def add_sensing(builder: DiagramBuilder, scenario: Scenario, station: StationPor
     if sensing.force == "sensor":
         port = station.output(FORCE_MEASURED)
     elif sensing.force == "observer":
-        o = sensing.observer
-        n = model_plant.num_velocities()
-        if len(o.gain) not in (1, n):
-            raise ConfigError("sensing.observer.gain", f"must have 1 or {n} entries for {scenario.arm.model}, got {len(o.gain)}")
-        known = o.subtract_disturbance and station.has_output(DISTURBANCE)
-        observer = wire_observer(builder, station, "momentum_observer", MomentumObserver(
-            model_plant, model_task, o.gain, with_known_torque=known, period=1.0 / o.rate_hz if o.rate_hz > 0 else 0.0))
+        observer = wire_observer(builder, station, "momentum_observer",
+                                 momentum_observer(scenario, station, model_plant, model_task))
         port, systems["momentum_observer"] = observer.GetOutputPort("force_estimate"), observer
     elif sensing.force == "fixed_time_observer":
         o = sensing.fixed_time
@@ -257,10 +264,14 @@ def add_stabilizer(builder: DiagramBuilder, scenario: Scenario, force_port: Outp
         return pc.GetOutputPort("force"), {"port_velocity": velocity, "passivity_controller": pc}
     if adm.stabilizer in ("adaptive", "energy_tank", "lag_damping"):
         index = builder.AddNamedSystem("instability_index", InstabilityIndex(d, period, adm.index))
-        builder.Connect(force_port, index.GetInputPort("force"))
+        if not (adm.stabilizer == "lag_damping" and adm.lag_damping.contact_observer):
+            builder.Connect(force_port, index.GetInputPort("force"))
         builder.Connect(index.GetOutputPort("index"), admittance.GetInputPort("index"))
         systems = {"instability_index": index}
         if adm.stabilizer == "lag_damping":
+            if adm.lag_damping.contact_observer:
+                force_port = add_contact_observer(builder, scenario, force_port, station, model_plant, model_task, systems)
+                builder.Connect(force_port, index.GetInputPort("force"))
             velocity = builder.AddNamedSystem("port_velocity", PortVelocity(model_plant, model_task))
             lag = builder.AddNamedSystem("lag_damping", LagDamping(d, period, read_lag(scenario, True), adm.lag_damping,
                                                                     max(adm.mass)))
@@ -273,13 +284,35 @@ def add_stabilizer(builder: DiagramBuilder, scenario: Scenario, force_port: Outp
     return force_port, {}
 
 
+def add_contact_observer(builder: DiagramBuilder, scenario: Scenario, force_port: OutputPort, station: StationPorts,
+                         model_plant: MultibodyPlant, model_task: TaskSelection, systems: dict) -> OutputPort:
+    """f_read + f_ext_hat - L f_read (lag_damping.py's `contact_observer`): a momentum observer
+    of the whole external force (sensing.observer's gain, rate and disturbance subtraction),
+    less the force read through the observer's own lag L (Drake's first-order low-pass, time
+    constant 1/K_O), added to the force read. Returns the sum's port; fills `systems`."""
+    o, d = scenario.sensing.observer, scenario.task_dim
+    observer = wire_observer(builder, station, "contact_observer",
+                             momentum_observer(scenario, station, model_plant, model_task))
+    lagged = builder.AddNamedSystem("read_lagged", FirstOrderLowPassFilter(1.0 / float(np.min(o.gain)), d))
+    negate = builder.AddNamedSystem("read_lagged_negated", Gain(-1.0, d))
+    total = builder.AddNamedSystem("contact_force_read", Adder(3, d))
+    builder.Connect(force_port, lagged.get_input_port())
+    builder.Connect(lagged.get_output_port(), negate.get_input_port())
+    builder.Connect(force_port, total.get_input_port(0))
+    builder.Connect(observer.GetOutputPort("force_estimate"), total.get_input_port(1))
+    builder.Connect(negate.get_output_port(), total.get_input_port(2))
+    systems.update(contact_observer=observer, read_lagged=lagged, contact_force_read=total)
+    return total.get_output_port()
+
+
 def read_lag(scenario: Scenario, always: bool = False) -> float:
     """The first-order lag (s) of the force read behind the true force that the stabilizer
     counts: 1 / K_O for the momentum observer (one gain on every joint: the lag of the task
     force is the joints' lag), for the passivity observer only with passivity.lag_compensation
     (or `always`); else 0."""
     s, p = scenario.sensing, scenario.admittance.passivity
-    if not ((always or p.lag_compensation) and s.force == "observer"):
+    contact = scenario.admittance.stabilizer == "lag_damping" and scenario.admittance.lag_damping.contact_observer
+    if not ((always or p.lag_compensation) and (s.force == "observer" or contact)):
         return 0.0
     return 1.0 / float(np.min(s.observer.gain))  # the slowest joint's lag
 

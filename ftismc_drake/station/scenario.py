@@ -649,6 +649,9 @@ class Scenario:
         self.human.validate("human", d)
         self.sensing.validate("sensing", d)
         self.admittance.validate("admittance", d, self.control.rate_hz)
+        if self.admittance.lag_damping.contact_observer and self.sensing.force not in ("truth", "sensor"):
+            raise ConfigError("admittance.lag_damping.contact_observer", f"needs sensing.force truth or sensor (the "
+                              f"{self.sensing.force!r} estimate already holds the whole external force)")
         require_length("disturbance.joints", self.disturbance.joints, 2)
         for k, pulse in enumerate(self.disturbance.pulses):
             name = f"disturbance.pulses[{k}]"

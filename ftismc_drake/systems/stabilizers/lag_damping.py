@@ -22,6 +22,13 @@ gives the admittance's mass k_m on the estimated spring K_hat that damping ratio
 estimate sets the damping, as in Tsumugiwa et al. 2002), whatever the force read's lag. A stiff
 hand on a light admittance mass is a lightly damped mass-spring even with the true force (20 kg
 on 10000 N/m with 20 N s/m: zeta = 0.022), whose first swing overshoots the hand's goal.
+
+With `contact_observer` (station/diagram.py) the force the admittance reads gains what a
+momentum observer of the whole external force sees beyond the force read: f_read + f_ext_hat -
+L f_read, L the observer's own first-order lag 1/K_O. A tool on a table with the human's force
+read alone leaves the table's reaction out of eq 10 (the reference runs into the table at
+f / k_k); with it the contact's force is read, lagged by 1/K_O, and its stiffness enters K_hat
+and b_req as the hand's does through the observer's lag.
 """
 
 from dataclasses import dataclass
@@ -44,6 +51,9 @@ class LagDampingParams:
     max_damping: cap on b_req, N s/m (what the admittance may be asked for at most).
     damping_ratio: zeta_min (dimensionless, >= 0): b_req is at least 2 zeta_min sqrt(k_m K_hat)
         (module docstring); 0 (the default) leaves b_req the lag's share alone.
+    contact_observer: with the true force or a sensor, also read the external force that a
+        momentum observer (sensing.observer's gain and rate) sees beyond the force read, e.g. a
+        table's (module docstring); tau_l is then the observer's 1/K_O.
     """
 
     safety_factor: float = 2.0
@@ -51,6 +61,7 @@ class LagDampingParams:
     min_speed: float = 0.01
     max_damping: float = 2000.0
     damping_ratio: float = 0.0
+    contact_observer: bool = False
 
     def validate(self, prefix: str) -> None:
         require_positive(f"{prefix}.safety_factor", self.safety_factor)
