@@ -30,13 +30,14 @@ def main(folders: list[str]) -> int:
         rows = read_rows(Path(folder) / "stability.csv")
         every.append(rows)
         print("\n".join(counts(rows)))
-    print("\n| scenario | controller | sensing | K_h | stabilizer | compliance ratio | within budget | after: verdict, certificate |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("\n| scenario | controller | sensing | K_h | k_m | k_b | stabilizer | compliance ratio | within budget | after: verdict, certificate |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for rows in every:
-        after = {(r["controller"], r["sensing"], r["k_h"], r["stabilizer"]): r for r in rows}
+        # Keyed by the admittance too: a map of several admittances has one pair per (k_m, k_b).
+        after = {(r["controller"], r["sensing"], r["k_h"], r["mass"], r["damping"], r["stabilizer"]): r for r in rows}
         for c in compliance_costs(rows):
-            r = after[(c["controller"], c["sensing"], c["k_h"], c["stabilizer"])]
-            print(f"| {c['scenario']} | {c['controller']} | {c['sensing']} | {c['k_h']:g} | {c['stabilizer']} | "
+            r = after[(c["controller"], c["sensing"], c["k_h"], c["mass"], c["damping"], c["stabilizer"])]
+            print(f"| {c['scenario']} | {c['controller']} | {c['sensing']} | {c['k_h']:g} | {c['mass']:g} | {c['damping']:g} | {c['stabilizer']} | "
                   f"{c['ratio']:.3g} | {c['within_budget']} | {r['verdict']}, {'holds' if r['certified'] else 'fails'} |")
     # Where the unstabilized run diverges, does its certificate fail? (it must)
     for rows in every:
