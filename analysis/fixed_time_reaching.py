@@ -4,8 +4,8 @@ of docs/reproduction.md, by `ftismc reaching` (studies/reaching.py) on the paper
 
 Usage:  python analysis/fixed_time_reaching.py [--out results/fixed_time_reaching] [ftismc reaching's options ...]
 
-The docs' study: `--rates 1000,10000` (200 starts and 50 pulses at 1 kHz, 12 of each at 10 kHz,
-the remedy on 50); resumable from the command's run store.
+The docs' study: `--rates 1000,10000 --n-fast 30` (200 starts and 50 pulses at 1 kHz, 30 of each
+at 10 kHz, the remedy on 50); resumable from the command's run store.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from ftismc_drake import cli
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     defaults = [*([] if "--rates" in argv else ["--rates", "1000,10000"]),
+                *([] if "--n-fast" in argv else ["--n-fast", "30"]),
                 *([] if "--out" in argv else ["--out", "results/fixed_time_reaching"])]
     return cli.main(["reaching", *defaults, *argv])
 

@@ -100,7 +100,7 @@ safety:                                           # as paper.yaml (docs/robustne
 simulator:
   integration_scheme: runge_kutta3
   max_step_size: 0.01
-  accuracy: 1.0e-6
+  accuracy: 1.0e-4
   use_error_control: true
   start_time: 0.0
   target_realtime_rate: 0.0

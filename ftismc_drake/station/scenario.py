@@ -603,7 +603,7 @@ class Scenario:
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     simulator: SimulatorConfig = field(
         default_factory=lambda: SimulatorConfig(
-            integration_scheme="runge_kutta3", max_step_size=0.01, accuracy=1e-6,
+            integration_scheme="runge_kutta3", max_step_size=0.01, accuracy=1e-4,
             use_error_control=True,
         )
     )
