@@ -39,6 +39,7 @@ import time
 import numpy as np
 from drake import lcmt_panda_command, lcmt_panda_status
 
+from ftismc_drake.runs.io import write_json
 from ftismc_drake.runs.robot import Server, SimRobot
 from ftismc_drake.station.scenario import load_scenario
 from ftismc_drake.systems.controllers.bsp import FixedTimeBackstepping
@@ -241,8 +242,7 @@ def compare(trees: list[str], pairs: int, duration: float, controller: str, out:
             if r["zero_length_step_us"] is not None:
                 print(f"    {'(apart: the zero-length step of AdvancePendingEvents)':<62} {r['zero_length_step_us']:7.1f}")
     if out:
-        with open(out, "w") as f:
-            json.dump({"trees": trees, "duration_s": duration, "runs": runs}, f, indent=1)
+        write_json(out, {"trees": trees, "duration_s": duration, "runs": runs})
     return 0
 
 
@@ -268,8 +268,7 @@ def main(argv: list[str] | None = None) -> int:
                   else profile_robot(s, commands, q_end, skip))
     print(json.dumps(report, indent=None if args.compact else 1))
     if args.out:
-        with open(args.out, "w") as f:
-            json.dump(report, f, indent=1)
+        write_json(args.out, report)
     return 0
 
 

@@ -41,6 +41,7 @@ from ftismc_drake.station.station import (  # noqa: F401
     joint_limits,
     load_arm,
     recorded_force,
+    scenario_momentum_observer,
     task_selection,
 )
 from ftismc_drake.systems.admittance import AdmittanceFilter
@@ -172,13 +173,8 @@ def wire_observer(builder: DiagramBuilder, station: StationPorts, name: str, obs
 def momentum_observer(scenario: Scenario, station: StationPorts, model_plant: MultibodyPlant,
                       model_task: TaskSelection) -> MomentumObserver:
     """The momentum observer of sensing.observer (gain, rate, disturbance subtraction)."""
-    o = scenario.sensing.observer
-    n = model_plant.num_velocities()
-    if len(o.gain) not in (1, n):
-        raise ConfigError("sensing.observer.gain", f"must have 1 or {n} entries for {scenario.arm.model}, got {len(o.gain)}")
-    known = o.subtract_disturbance and station.has_output(DISTURBANCE)
-    return MomentumObserver(model_plant, model_task, o.gain, with_known_torque=known,
-                            period=1.0 / o.rate_hz if o.rate_hz > 0 else 0.0)
+    known = scenario.sensing.observer.subtract_disturbance and station.has_output(DISTURBANCE)
+    return scenario_momentum_observer(scenario, model_plant, model_task, with_known_torque=known)
 
 
 def add_sensing(builder: DiagramBuilder, scenario: Scenario, station: StationPorts,
@@ -263,15 +259,14 @@ def add_stabilizer(builder: DiagramBuilder, scenario: Scenario, force_port: Outp
         builder.Connect(velocity.GetOutputPort("velocity"), pc.GetInputPort("velocity"))
         return pc.GetOutputPort("force"), {"port_velocity": velocity, "passivity_controller": pc}
     if adm.stabilizer in ("adaptive", "energy_tank", "lag_damping"):
+        contact = {}
+        if adm.stabilizer == "lag_damping" and adm.lag_damping.contact_observer:
+            force_port = add_contact_observer(builder, scenario, force_port, station, model_plant, model_task, contact)
         index = builder.AddNamedSystem("instability_index", InstabilityIndex(d, period, adm.index))
-        if not (adm.stabilizer == "lag_damping" and adm.lag_damping.contact_observer):
-            builder.Connect(force_port, index.GetInputPort("force"))
+        builder.Connect(force_port, index.GetInputPort("force"))
         builder.Connect(index.GetOutputPort("index"), admittance.GetInputPort("index"))
-        systems = {"instability_index": index}
+        systems = {"instability_index": index, **contact}
         if adm.stabilizer == "lag_damping":
-            if adm.lag_damping.contact_observer:
-                force_port = add_contact_observer(builder, scenario, force_port, station, model_plant, model_task, systems)
-                builder.Connect(force_port, index.GetInputPort("force"))
             velocity = builder.AddNamedSystem("port_velocity", PortVelocity(model_plant, model_task))
             lag = builder.AddNamedSystem("lag_damping", LagDamping(d, period, read_lag(scenario, True), adm.lag_damping,
                                                                     max(adm.mass)))

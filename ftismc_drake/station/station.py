@@ -253,13 +253,19 @@ def robot_observer(scenario: Scenario, task: TaskSelection) -> MomentumObserver:
     gains and rate. Sampled, it forms r_k at t_k before the controller samples (`sample_first`):
     a robot's status carries the estimate of its own instant. It reports the residual only (as
     the status does), so it forms no task force."""
+    return scenario_momentum_observer(scenario, make_model_plant(scenario.arm.model), task,
+                                      sample_first=True, force_estimate=False)
+
+
+def scenario_momentum_observer(scenario: Scenario, plant: MultibodyPlant, task: TaskSelection,
+                               **options) -> MomentumObserver:
+    """A momentum observer on `plant` with sensing.observer's gains (one, or one per joint) and
+    rate; `options` are MomentumObserver's own (sample_first, with_known_torque, ...)."""
     o = scenario.sensing.observer
-    robot_model = make_model_plant(scenario.arm.model)
-    n = robot_model.num_velocities()
+    n = plant.num_velocities()
     if len(o.gain) not in (1, n):
         raise ConfigError("sensing.observer.gain", f"must have 1 or {n} entries for {scenario.arm.model}, got {len(o.gain)}")
-    return MomentumObserver(robot_model, task, o.gain, period=1.0 / o.rate_hz if o.rate_hz > 0 else 0.0,
-                            sample_first=True, force_estimate=False)
+    return MomentumObserver(plant, task, o.gain, period=1.0 / o.rate_hz if o.rate_hz > 0 else 0.0, **options)
 
 
 def add_actuation(builder: DiagramBuilder, scenario: Scenario, plant: MultibodyPlant,
