@@ -34,6 +34,7 @@ from ftismc_drake.station.scenario import load_scenario
 ROOT = Path(__file__).resolve().parents[1]
 URL = "udpm://239.255.76.67:7667?ttl=0"
 ROBOT = "sensing: {force: robot_estimate}"
+LINK = "arm: {command_delay: %d}"  # sim-robot's and serve's default is 1 (ftismc_drake/cli/common.py)
 
 
 def percentiles(values_s: np.ndarray) -> dict:
@@ -42,17 +43,22 @@ def percentiles(values_s: np.ndarray) -> dict:
 
 
 def two_process_run(scenario: str, controller: str, duration: float, out: Path, timeout: float,
-                    lockstep: bool = False) -> dict:
+                    lockstep: bool = False, delay: int = 1, pin: bool = False) -> dict:
     py = sys.executable
+    # --pin: each process on a core of its own at a real-time priority (SCHED_FIFO), as
+    # libfranka's control thread runs (its RealtimeConfig::kEnforce); root only.
+    # serve then also polls for its statuses (--spin) on its core.
+    sim_cpu, serve_cpu = ("taskset -c 0 ", "taskset -c 1 ") if pin else ("", "")
+    spin = "--spin" if pin else ""
     script = f"""
 set -e
 ip link set lo up
 ip route add 224.0.0.0/4 dev lo
-{py} -m ftismc_drake.cli sim-robot --scenario '{scenario}' --lcm-url '{URL}' --duration {duration} \
+{sim_cpu}{py} -m ftismc_drake.cli sim-robot --scenario '{scenario}' --set '{LINK % delay}' --lcm-url '{URL}' --duration {duration} \
     --first-timeout 120 --timeout {timeout} {'--lockstep' if lockstep else ''} > {out}/sim.out 2> {out}/sim.err &
 sim=$!
-{py} -m ftismc_drake.cli serve --controller {controller} --scenario '{scenario}' --lcm-url '{URL}' \
-    --duration {duration} --first-timeout 120 --timeout {timeout} --command-timeout {timeout} --out {out}/serve > {out}/serve.out 2> {out}/serve.err \
+{serve_cpu}{py} -m ftismc_drake.cli serve --controller {controller} --scenario '{scenario}' --set '{LINK % delay}' --lcm-url '{URL}' \
+    --duration {duration} --first-timeout 120 --timeout {timeout} --command-timeout {timeout} {spin} --out {out}/serve > {out}/serve.out 2> {out}/serve.err \
     || echo "serve exit $?" >> {out}/rc
 wait $sim || echo "sim-robot exit $?" >> {out}/rc
 """
@@ -96,33 +102,46 @@ def main(argv: list[str] | None = None) -> int:
                         help="both ends' link timeout, s (a loaded machine stalls a process for tenths of a second)")
     parser.add_argument("--lockstep", action="store_true",
                         help="sim-robot waits for each command (no deadlines): the transport and the loop alone")
+    parser.add_argument("--command-delay", type=int, default=1, choices=(0, 1),
+                        help="arm.command_delay of both runs: 1 (default, drake-franka-driver's: a command acts from "
+                             "the tick after its status) or 0 (the ideal link: sim-robot waits up to 1 ms for it)")
+    parser.add_argument("--pin", action="store_true",
+                        help="sim-robot on CPU 0 and serve on CPU 1, both SCHED_FIFO priority 80 (root), serve --spin")
     parser.add_argument("--out", default="results/robot_latency")
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     load_before = os.getloadavg()
-    two = two_process_run(args.scenario, args.controller, args.duration, out, args.timeout, args.lockstep)
+    two = two_process_run(args.scenario, args.controller, args.duration, out, args.timeout, args.lockstep,
+                          args.command_delay, args.pin)
     load_between = os.getloadavg()
-    scenario = load_scenario(args.scenario, [ROBOT], duration=args.duration)
-    cpu = time.process_time()
-    ref = simulate(scenario, args.controller)
-    in_cpu = time.process_time() - cpu
+    rmse_in, in_cpu, status = {}, {}, {}
+    # The in-process run of the same scenario, and of the other delay (what the link's model costs).
+    for delay in (args.command_delay, 1 - args.command_delay):
+        scenario = load_scenario(args.scenario, [ROBOT, LINK % delay], duration=args.duration)
+        cpu = time.process_time()
+        ref = simulate(scenario, args.controller)
+        in_cpu[delay] = time.process_time() - cpu
+        logs = ref.logs
+        rmse_in[delay] = rmse_after(logs["t"], logs["x"] - logs["x_r"], scenario.metrics.rmse_after)
+        status[delay] = ref.summary["status"]
     after = scenario.metrics.rmse_after
     rmse_two = rmse_after(two.pop("t"), two.pop("e"), after)
-    logs = ref.logs
-    rmse_in = rmse_after(logs["t"], logs["x"] - logs["x_r"], after)
+    other = 1 - args.command_delay
     report = {
         "command": "python scripts/robot_latency.py " + " ".join(argv if argv is not None else sys.argv[1:]),
         "scenario": args.scenario, "controller": args.controller, "duration_s": args.duration,
-        "lockstep": args.lockstep,
+        "lockstep": args.lockstep, "command_delay": args.command_delay, "pin": args.pin,
         "load_average_before": load_before, "load_average_after_two_process": load_between,
         "load_average_end": os.getloadavg(), "cpus": os.cpu_count(),
         **two,
         "rmse_after_s": after,
         "rmse_two_process_m": [float(v) for v in rmse_two],
-        "rmse_in_process_m": [float(v) for v in rmse_in],
-        "rmse_ratio": [float(a / b) for a, b in zip(rmse_two, rmse_in)],
-        "in_process_status": ref.summary["status"], "in_process_cpu_s": in_cpu,
+        "rmse_in_process_m": [float(v) for v in rmse_in[args.command_delay]],
+        "rmse_ratio": [float(a / b) for a, b in zip(rmse_two, rmse_in[args.command_delay])],
+        "in_process_status": status[args.command_delay], "in_process_cpu_s": in_cpu[args.command_delay],
+        f"rmse_in_process_command_delay_{other}_m": [float(v) for v in rmse_in[other]],
+        f"rmse_ratio_to_command_delay_{other}": [float(a / b) for a, b in zip(rmse_two, rmse_in[other])],
     }
     write_json(out / "robot_latency.json", report)
     print(json.dumps(report, indent=1))

@@ -36,6 +36,7 @@ DOMAINS = {
     "arm.torque_limit": POSITIVE,
     "arm.velocity_limit": POSITIVE,
     "arm.torque_rate_limit": POSITIVE,
+    "arm.command_delay": ("0 or 1 samples", [2, -1, True]),
     "mismatch.mass_error_percent": ("x > -100", [-100.0, NAN, INF]),
     "mismatch.length_error_percent": ("x > -100", [-100.0, NAN, INF]),
     "mismatch.payload_kg": NONNEGATIVE,

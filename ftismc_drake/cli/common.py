@@ -93,15 +93,17 @@ def check_out(args: argparse.Namespace) -> None:
 
 
 ROBOT_SCENARIO = str(SCENARIOS_DIR / "panda.yaml")
-# A robot reports its own external-torque estimate, never the person's true force.
+# A robot reports its own external-torque estimate, never the person's true force; and
+# drake-franka-driver applies the answer to a status from the next tick (arm.command_delay).
 ROBOT_SENSING = "sensing: {force: robot_estimate}"
+ROBOT_LINK = "arm: {command_delay: 1}"
 
 
 def add_link_arguments(parser: argparse.ArgumentParser, first_timeout: float, timeout_help: str) -> None:
     """--scenario, --set and the LCM link's options, shared with `sim-robot`."""
     add_scenario_arguments(parser, mode=False, scenario_help=(
         "scenario YAML (default: ftismc_drake/scenarios/panda.yaml); sensing.force is robot_estimate "
-        "unless --set chooses observer"))
+        "unless --set chooses observer, and arm.command_delay 1 (drake-franka-driver's) unless --set gives 0"))
     parser.add_argument("--lcm-url", default="", help="LCM URL (default: LCM's, udpm://239.255.76.67:7667?ttl=0)")
     parser.add_argument("--status-channel", default=STATUS_CHANNEL, help=f"default {STATUS_CHANNEL}, as drake-franka-driver")
     parser.add_argument("--command-channel", default=COMMAND_CHANNEL, help=f"default {COMMAND_CHANNEL}, as drake-franka-driver")
@@ -112,12 +114,15 @@ def add_link_arguments(parser: argparse.ArgumentParser, first_timeout: float, ti
     parser.add_argument("--command-timeout", type=float, default=0.1,
                         help="serve: stop rather than send a command more than this many seconds after its status "
                              "(default 0.1, drake-franka-driver's --expire_sec)")
+    parser.add_argument("--spin", action="store_true",
+                        help="serve: poll for statuses without sleeping (a core of its own, e.g. under taskset: "
+                             "no wake-up per cycle; docs/robot.md)")
 
 
 def link_from_args(args: argparse.Namespace) -> LinkConfig:
     return LinkConfig(args.lcm_url, args.status_channel, args.command_channel, args.first_timeout, args.timeout,
-                      args.command_timeout)
+                      args.command_timeout, args.spin)
 
 
 def robot_scenario(args: argparse.Namespace):
-    return load_scenario(args.scenario or ROBOT_SCENARIO, [ROBOT_SENSING, *args.overrides], duration=args.duration)
+    return load_scenario(args.scenario or ROBOT_SCENARIO, [ROBOT_SENSING, ROBOT_LINK, *args.overrides], duration=args.duration)

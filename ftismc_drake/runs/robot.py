@@ -12,6 +12,8 @@ status it answers, so its age at the driver is the loop's whole latency.
 
 from __future__ import annotations
 
+import collections
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -70,6 +72,9 @@ class LinkConfig:
     command_timeout: serve only: the oldest status a command may answer, s (its age when it is
         ready to send, wall clock); a later command would be dropped by the driver's
         --expire_sec, so serve stops instead of sending it.
+    spin: serve only: wait for each status by polling LCM without sleeping, as a real-time
+        control loop on a core of its own does (`taskset`), instead of sleeping in the kernel:
+        no wake-up per cycle and a core whose caches stay warm (docs/robot.md measures both).
     """
 
     lcm_url: str = ""
@@ -78,6 +83,7 @@ class LinkConfig:
     first_timeout: float = 10.0
     timeout: float = 0.1
     command_timeout: float = 0.1
+    spin: bool = False
 
     def __post_init__(self):
         for name in ("first_timeout", "timeout", "command_timeout"):
@@ -139,14 +145,35 @@ class _Inbox:
         return data
 
 
-def _wait(lcm: DrakeLcm, inbox: _Inbox, timeout: float) -> bytes | None:
-    """The next message of `inbox` within `timeout` s, else None."""
+class _Queue(_Inbox):
+    """Every message of one channel, in order (sim-robot: each command is looked at)."""
+
+    def __init__(self, lcm: DrakeLcm, channel: str):
+        self._queue: collections.deque[bytes] = collections.deque()
+        super().__init__(lcm, channel)
+
+    @property
+    def data(self) -> bytes | None:
+        return self._queue[0] if self._queue else None
+
+    @data.setter
+    def data(self, value: bytes | None) -> None:
+        if value is not None:
+            self._queue.append(value)
+
+    def take(self) -> bytes | None:
+        return self._queue.popleft() if self._queue else None
+
+
+def _wait(lcm: DrakeLcm, inbox: _Inbox, timeout: float, spin: bool = False) -> bytes | None:
+    """The next message of `inbox` within `timeout` s, else None. `spin`: poll without
+    sleeping (LinkConfig.spin)."""
     deadline = time.perf_counter() + timeout
     while inbox.data is None:
         left = deadline - time.perf_counter()
         if left <= 0:
             return None
-        lcm.HandleSubscriptions(max(1, int(left * 1000)))
+        lcm.HandleSubscriptions(0 if spin else max(1, int(left * 1000)))
     return inbox.take()
 
 
@@ -321,7 +348,7 @@ def serve(scenario: Scenario, controller: Controller, link: LinkConfig | None = 
     stopped, dropped, timeout = None, 0, link.first_timeout
     while True:
         count = inbox.count
-        data = _wait(lcm, inbox, timeout)
+        data = _wait(lcm, inbox, timeout, link.spin)
         received, cpu = time.perf_counter(), time.process_time()
         if data is None:
             t_last = rows[-1][0] if rows else None
@@ -437,7 +464,10 @@ class SimRobot:
         self.scenario = scenario
         self.period = 1.0 / scenario.control.rate_hz
         self.exchange = exchange
-        station_diagram, self.station = make_station(scenario)
+        # Driven by its link with arm.command_delay 1, the link is the delay (sim_robot applies
+        # the answer to the tick before, as drake-franka-driver does): the station has none.
+        world = dataclasses.replace(scenario, arm=dataclasses.replace(scenario.arm, command_delay=0)) if exchange else scenario
+        station_diagram, self.station = make_station(world)
         self.plant = self.station.plant
         self.n = self.plant.num_velocities()
         commanded = self.station.port_name(TORQUE_COMMANDED)
@@ -552,78 +582,138 @@ def sim_robot(scenario: Scenario, link: LinkConfig | None = None, duration: floa
     """Publishes the simulated arm's lcmt_panda_status every period (1 kHz at control.rate_hz
     1000) in real time and applies the commands that answer them, as drake-franka-driver in
     torque mode with --remove_gravity_compensation would (the command is the whole torque).
-    The world waits at t = 0 (mode idle) until the first command; a command that misses its
-    tick's deadline is applied a tick late, one older than the link's timeout is dropped for
-    gravity compensation and damping, and a silence of `timeout` stops the robot
-    (`stopped`), as does a joint beyond its velocity limit (the Panda's reflex: a last status
-    in reflex mode). Pacing: tick k's status goes out at its wall time (k h after the first),
-    or, when the simulation of the ticks before it took longer (sim-robot costs more than 1 ms
-    per tick on a slow machine), as soon as they are done, and the clock restarts from there
-    (no burst of backlogged ticks; the robot's time runs slower than the wall's). Either way a
-    command is in time when it arrives within h of its own status's publication, so the
-    deadline counted is the controller's. Ends at `duration` s (default the scenario's). `lockstep` waits for each
-    status's answer (up to the link's timeout) instead of one period, and does not pace: the
-    two-process loop without deadlines, for a machine too slow or too loaded for 1 kHz. The
-    exchange of each tick runs inside the simulator's step (`CommandLink`): one AdvanceTo per
-    tick."""
+    The world waits at t = 0 (mode idle) until the first command; a command older than the
+    link's timeout is dropped for gravity compensation and damping, and a silence of `timeout`
+    stops the robot (`stopped`), as does a joint beyond its velocity limit (the Panda's reflex:
+    a last status in reflex mode).
+
+    Which command a tick applies (arm.command_delay):
+    - 1, as drake-franka-driver: tick k publishes its status and applies the newest command
+      already received, in time when it is the answer to status k-1 (its controller had the
+      period between the two statuses, while this process simulated it). The first period
+      holds the arm (gravity compensation), as the in-process `CommandDelay` does.
+    - 0, an ideal link: tick k waits up to h after its status for the answer to it, and
+      applies an older command when it comes later (the controller's time then adds to the
+      simulation's in every tick).
+
+    Pacing: tick k's status goes out at its wall time (k h after the first), or, when the
+    simulation of the ticks before it took longer, as soon as they are done, and the clock
+    restarts from there (no burst of backlogged ticks; the robot's time runs slower than the
+    wall's). Ends at `duration` s (default the scenario's). `lockstep` waits for each answer
+    (up to the link's timeout) and does not pace: the two-process loop without deadlines, for
+    a machine too slow or too loaded for 1 kHz. The exchange of each tick runs inside the
+    simulator's step (`CommandLink`): one AdvanceTo per tick."""
     realtime = realtime and not lockstep
+    pipelined = scenario.arm.command_delay == 1
     link = link or LinkConfig()
     duration = scenario.duration if duration is None else float(duration)
     lcm = lcm or DrakeLcm(link.lcm_url)
-    inbox = _Inbox(lcm, link.command_channel)
+    inbox = _Queue(lcm, link.command_channel)
     result = SimRobotResult()
     h = 1.0 / scenario.control.rate_hz
     started, ended, last, last_time = False, False, None, None
+    # pipelined: the utime of the status the next tick's command answers, and that command
+    # once received (the first one answers an idle status at t = 0, before the first period).
+    waiting_for, answered = None, None
     begin = tick_wall = 0.0
+
+    def receive(until: float, utime: int | None, early: int | None = None) -> lcmt_panda_command | None:
+        """Every command received until `until` (perf_counter; none waited for when it has
+        passed), the answer to `utime` as soon as it comes (None if it did not). An answer to
+        `early` (the status just published) is kept for the next tick, never applied now."""
+        nonlocal last, last_time, answered
+        while True:
+            data = inbox.take()
+            if data is None and until > time.perf_counter():
+                data = _wait(lcm, inbox, until - time.perf_counter())
+            if data is None:
+                while lcm.HandleSubscriptions(0) > 0:  # what is already there, without waiting
+                    pass
+                data = inbox.take()
+                if data is None:
+                    return None
+            command = lcmt_panda_command.decode(data)
+            check_command(command, robot.n)
+            if early is not None and command.utime == early:
+                answered = command
+                continue
+            last, last_time = command, time.perf_counter()
+            if command.utime == utime:
+                return command
+
+    def publish(msg: lcmt_panda_status) -> float:
+        """Stamps `msg` with the wall clock and publishes it; returns when (perf_counter)."""
+        stamp = time.perf_counter()
+        msg.utime = int(time.time() * 1e6)
+        lcm.Publish(link.status_channel, msg.encode())
+        return stamp
+
+    def pace() -> float:
+        """Sleeps to the tick's wall time; a tick more than a period behind its clock (one that
+        took longer than h to simulate, or a stall) goes now and paces the next from here."""
+        nonlocal tick_wall
+        now = time.perf_counter()
+        if realtime and now < tick_wall:
+            time.sleep(tick_wall - now)
+            now = time.perf_counter()
+        if realtime and now - tick_wall > h:
+            result.late_ticks += started
+            tick_wall = now
+        return now
 
     def exchange() -> np.ndarray | None:
         """At each sample, inside the simulator's step (`CommandLink`): this sample's status
         out, paced, and the torque for the period back; None: stop here."""
-        nonlocal started, ended, last, last_time, tick_wall
-        while True:  # at t = 0, idle statuses until the first command
-            now = time.perf_counter()
-            if not started and now - begin > link.first_timeout:
+        nonlocal started, ended, tick_wall, waiting_for, answered
+        while not started:  # at t = 0, idle statuses until the first command
+            now = pace()
+            if now - begin > link.first_timeout:
                 result.stopped = f"no {COMMAND_MESSAGE} on {link.command_channel} within {link.first_timeout:g} s: stopped"
                 return None
-            if realtime and now < tick_wall:
-                time.sleep(tick_wall - now)
-                now = time.perf_counter()
-            if realtime and now - tick_wall > h:
-                # More than a period behind its clock (a tick that took longer than h to simulate,
-                # or a stall): publish now and pace the next tick from here, never a backlog of
-                # ticks in a burst. The robot's time then runs slower than the wall's; each
-                # status's deadline still starts at its own publication.
-                result.late_ticks += started
-                tick_wall = now
-            msg = robot.status(lcmt_panda_status.kMove if started else lcmt_panda_status.kIdle)
-            stamp = time.perf_counter()
-            msg.utime = int(time.time() * 1e6)
-            lcm.Publish(link.status_channel, msg.encode())
+            msg = robot.status(lcmt_panda_status.kIdle)
+            first = receive(publish(msg) + h, msg.utime)
+            if first is not None:
+                started = True
+                if pipelined:  # its answer acts from the next tick; this period holds the arm
+                    answered = first  # against gravity, the in-process CommandDelay's first period
+                    return -robot.plant.CalcGravityGeneralizedForces(robot.plant_context)
+                result.commanded += 1
+                return np.asarray(first.joint_torque, dtype=float)
+            tick_wall = max(tick_wall + h, time.perf_counter())
+        answer = None
+        if pipelined:
+            # This tick's status out at its wall time (formed before: it does not depend on the
+            # command to come), then the newest command, which acts over this period: the answer
+            # to the last status, received while this process simulated that period (lockstep:
+            # waited for, before the status goes out).
+            msg = robot.status(lcmt_panda_status.kMove)
+            prior, answered = answered, None  # an answer to the last status kept from before
+            if lockstep and prior is None:
+                answer = receive(time.perf_counter() + link.timeout, waiting_for)
+            pace()
+            publish(msg)
+            if not lockstep:
+                answer = receive(0.0, waiting_for, early=msg.utime)
+            if prior is not None:
+                answer = prior
+            waiting_for = msg.utime
             if robot.context.get_time() >= duration - 0.5 * h:
                 ended = True  # the last status, at the duration: the controller ends on it
                 return None
+        else:
+            pace()
+            msg = robot.status(lcmt_panda_status.kMove)
+            stamp = publish(msg)
+            if robot.context.get_time() >= duration - 0.5 * h:
+                ended = True
+                return None
             # From the stamp serve's `age` also starts at, not from whenever this process runs next.
-            deadline = stamp + (link.timeout if lockstep and started else h)
-            answer = None
-            while answer is None:
-                data = _wait(lcm, inbox, max(deadline - time.perf_counter(), 1e-4))
-                if data is None:
-                    break
-                command = lcmt_panda_command.decode(data)
-                check_command(command, robot.n)
-                last, last_time = command, time.perf_counter()
-                if command.utime == msg.utime:
-                    if started and last_time > deadline:
-                        # Received after its deadline (this process woke late: LCM does not say
-                        # when it arrived): applied now, counted as late, never as in time.
-                        break
-                    answer = command
-            if started:
-                break
-            if answer is not None:
-                started = True
-                break
-            tick_wall = max(tick_wall + h, time.perf_counter())
+            deadline = stamp + (link.timeout if lockstep else h)
+            answer = receive(deadline, msg.utime)
+            if answer is not None and last_time > deadline:
+                # Received after its deadline (this process woke late: LCM does not say when it
+                # arrived): applied now, counted as late, never as in time.
+                answer = None
         silent = time.perf_counter() - last_time
         if silent > link.timeout:
             result.held += 1

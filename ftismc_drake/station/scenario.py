@@ -58,6 +58,11 @@ class ArmConfig:
         every joint or one per joint), applied per controller sample as libfranka's
         franka::limitRate (docs/arms.md, "The torque-rate limit"); empty means no limiter.
         Needs control.mode "discrete".
+    command_delay: samples between the status a torque command answers and the period the arm
+        applies it over: 0, over the same period (the loop as one diagram, an ideal link); 1, from
+        the next tick, as drake-franka-driver does (it publishes a tick's status, then takes the
+        newest command already received: the answer to the tick before; docs/robot.md). Needs
+        control.mode "discrete". `ftismc sim-robot` is then paced as that driver is.
     """
 
     model: str = "two_link.sdf"
@@ -70,6 +75,7 @@ class ArmConfig:
     torque_limit: list[float] = field(default_factory=list)
     velocity_limit: list[float] = field(default_factory=list)
     torque_rate_limit: list[float] = field(default_factory=list)
+    command_delay: int = 0
 
 
 @dataclass
@@ -633,6 +639,10 @@ class Scenario:
             if self.control.mode != "discrete":
                 raise ConfigError("arm.torque_rate_limit", "needs control.mode: discrete (the limit is per controller "
                                   "sample, as libfranka's at 1 kHz); give [] for a continuous run")
+        if a.command_delay not in (0, 1) or isinstance(a.command_delay, bool):
+            raise ConfigError("arm.command_delay", f"must be 0 or 1 samples, got {a.command_delay!r}")
+        if a.command_delay and self.control.mode != "discrete":
+            raise ConfigError("arm.command_delay", "needs control.mode: discrete (the delay is one controller sample)")
         m = self.mismatch
         for name in ("mass_error_percent", "length_error_percent"):
             require_finite(f"mismatch.{name}", getattr(m, name))

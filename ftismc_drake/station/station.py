@@ -50,6 +50,7 @@ from ftismc_drake.arms.plant import (
 )
 from ftismc_drake.arms.urdf import ArmLoadReport, ModelError
 from ftismc_drake.station.scenario import SCENARIOS_DIR, Scenario
+from ftismc_drake.systems.command_delay import CommandDelay
 from ftismc_drake.systems.contact import ContactForceReader
 from ftismc_drake.systems.disturbance import LumpedDisturbance
 from ftismc_drake.systems.human_force import HumanForce
@@ -271,7 +272,8 @@ def scenario_momentum_observer(scenario: Scenario, plant: MultibodyPlant, task: 
 def add_actuation(builder: DiagramBuilder, scenario: Scenario, plant: MultibodyPlant,
                   limits: JointLimits) -> tuple[InputPort, dict]:
     """The chain from the commanded torque to the arm's actuation input, as the robot applies
-    it: with arm.torque_rate_limit, a `TorqueRateLimiter` at the controller's period (libfranka's
+    it: with arm.command_delay, a `CommandDelay` (the driver's one sample); with
+    arm.torque_rate_limit, a `TorqueRateLimiter` at the controller's period (libfranka's
     limitRate); with a torque limit and safety.torque_limit_action other than "report", a
     `Saturation` at it (the actuators clip). The plant's own effort limits (which the URDF
     loader set from <limit effort>, and which Drake enforces) are set to the same limits, or
@@ -283,19 +285,26 @@ def add_actuation(builder: DiagramBuilder, scenario: Scenario, plant: MultibodyP
         actuator = plant.get_joint_actuator(index)
         actuator.set_effort_limit(np.inf if action == "report" else float(limit[actuator.joint().velocity_start()]))
     systems, first, last = {}, None, None
-    rate = scenario.arm.torque_rate_limit
-    if rate:
-        n = plant.num_velocities()
-        if len(rate) not in (1, n):
-            raise ConfigError("arm.torque_rate_limit", f"must have 1 or {n} entries for {scenario.arm.model}, got {len(rate)}")
-        # tau_{-1}: the torque that holds the arm still at q0 (a Panda's loop starts from zero
-        # torque on top of the robot's own gravity compensation, which uses the robot's model).
+    n = plant.num_velocities()
+    rate, period = scenario.arm.torque_rate_limit, 1.0 / scenario.control.rate_hz
+    if rate or scenario.arm.command_delay:
+        # The torque that holds the arm still at q0: the rate limit's tau_{-1} and the delay's
+        # first period (a Panda's loop starts from zero torque on top of the robot's own
+        # gravity compensation, which uses the robot's model).
         context = plant.CreateDefaultContext()
         plant.SetPositions(context, np.asarray(scenario.arm.q0, dtype=float))
         hold = -plant.CalcGravityGeneralizedForces(context)
+    if scenario.arm.command_delay:
+        delay = builder.AddNamedSystem("command_delay", CommandDelay(n, period, hold))
+        first, last, systems["command_delay"] = delay.get_input_port(), delay.get_output_port(), delay
+    if rate:
+        if len(rate) not in (1, n):
+            raise ConfigError("arm.torque_rate_limit", f"must have 1 or {n} entries for {scenario.arm.model}, got {len(rate)}")
         limiter = builder.AddNamedSystem("torque_rate_limiter", TorqueRateLimiter(
-            np.broadcast_to(np.asarray(rate, dtype=float), (n,)), 1.0 / scenario.control.rate_hz, hold))
-        first, last, systems["torque_rate_limiter"] = limiter.get_input_port(), limiter.get_output_port(), limiter
+            np.broadcast_to(np.asarray(rate, dtype=float), (n,)), period, hold))
+        if last is not None:
+            builder.Connect(last, limiter.get_input_port())
+        first, last, systems["torque_rate_limiter"] = first or limiter.get_input_port(), limiter.get_output_port(), limiter
     if has_torque_limit(limits) and action != "report":
         sat = builder.AddNamedSystem("torque_limit", Saturation(-limit, limit))
         if last is not None:

@@ -1,0 +1,134 @@
+"""The one-sample command delay of drake-franka-driver (systems/command_delay.py,
+arm.command_delay) and sim-robot paced as that driver (runs/robot.py; docs/robot.md)."""
+
+import numpy as np
+import pytest
+from pydrake.lcm import DrakeLcm
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import Sine, ZeroOrderHold
+
+from ftismc_drake.runs.robot import LinkConfig, Server, sim_robot
+from ftismc_drake.runs.simulate import simulate
+from ftismc_drake.station.scenario import load_scenario
+from ftismc_drake.systems.command_delay import CommandDelay
+from ftismc_drake.util.validation import ConfigError
+
+H = 1e-3
+
+
+def _held_then_delayed(initial):
+    """A sine through a zero-order hold at H (as a controller's output), then the delay; both
+    outputs sampled at the middle of each period (t = (k + 1/2) H)."""
+    builder = DiagramBuilder()
+    source = builder.AddSystem(Sine(np.array([1.0, 2.0]), np.array([50.0, 30.0]), np.array([0.3, 1.1]), 2))
+    hold = builder.AddSystem(ZeroOrderHold(H, 2))
+    delay = builder.AddSystem(CommandDelay(2, H, initial))
+    builder.Connect(source.get_output_port(0), hold.get_input_port())
+    builder.Connect(hold.get_output_port(), delay.get_input_port())
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    held, delayed = [], []
+    for k in range(6):
+        simulator.AdvanceTo((k + 0.5) * H)
+        held.append(hold.get_output_port().Eval(hold.GetMyContextFromRoot(context)).copy())
+        delayed.append(delay.get_output_port().Eval(delay.GetMyContextFromRoot(context)).copy())
+    return np.array(held), np.array(delayed)
+
+
+def test_command_delay_applies_the_command_of_the_sample_before_and_initial_first():
+    held, delayed = _held_then_delayed([7.0, -3.0])
+    # The hold outputs u(k H) over period k (hand-worked: amplitude sin(w k H + phase)).
+    k = np.arange(6)[:, None]
+    np.testing.assert_allclose(held, np.array([1.0, 2.0]) * np.sin(np.array([50.0, 30.0]) * k * H + np.array([0.3, 1.1])),
+                               rtol=1e-14)
+    # The delay: `initial` over period 0, then period k applies what the hold output over k - 1.
+    np.testing.assert_array_equal(delayed[0], [7.0, -3.0])
+    np.testing.assert_array_equal(delayed[1:], held[:-1])
+
+
+@pytest.mark.parametrize("args, message", [
+    ((2, 0.0, [0.0, 0.0]), r"^CommandDelay: period must be > 0 s, got 0.0$"),
+    ((2, H, [0.0]), r"^CommandDelay: initial must be 2 finite torques, got \[0.0\]$"),
+    ((2, H, [0.0, np.nan]), r"^CommandDelay: initial must be 2 finite torques"),
+])
+def test_command_delay_refuses_bad_parameters_in_one_line(args, message):
+    with pytest.raises(ValueError, match=message):
+        CommandDelay(*args)
+
+
+def panda(duration, delay, extra=()):
+    return load_scenario("panda.yaml", ["sensing: {force: robot_estimate}", f"arm: {{command_delay: {delay}}}", *extra],
+                         duration=duration)
+
+
+def test_station_with_the_delay_applies_each_command_one_sample_late():
+    """The log holds each period's values at its end: tau (applied) at t_k+1 against the
+    controller's tau_cmd at t_k; without the delay they are the same period's. ctc at rest
+    stays inside the rate limit, so the limiter passes every command unchanged."""
+    for delay in (0, 1):
+        logs = simulate(panda(0.02, delay), "ctc").logs
+        tau, cmd = logs["tau"], logs["tau_cmd"]
+        if delay:
+            np.testing.assert_array_equal(tau[:, 2:], cmd[:, 1:-1])
+            np.testing.assert_array_equal(tau[:, 1], tau[:, 0])  # the first period: the gravity hold
+        else:
+            np.testing.assert_array_equal(tau[:, 1:], cmd[:, 1:])
+        assert np.abs(cmd[:, 2]).max() > 1.0  # a real command, not zeros passing through
+
+
+def test_command_delay_is_refused_on_a_continuous_controller():
+    with pytest.raises(ConfigError, match=r"^arm.command_delay: needs control.mode: discrete"):
+        panda(0.1, 1, ["arm: {torque_rate_limit: []}", "control: {mode: continuous}"])
+
+
+def _answered_in_callback(delay, lockstep, duration=0.03, controller="ctc"):
+    """sim_robot over memq://, each status answered inside LCM's callback by serve's `Server`
+    (so the answer exists before the robot's next LCM call returns: the fastest controller)."""
+    s = panda(duration, delay)
+    lcm = DrakeLcm("memq://")
+    server = Server(s, controller)
+
+    def on_status(data):
+        _, _, command = server.answer(data)
+        lcm.Publish("PANDA_COMMAND", command)
+
+    lcm.Subscribe("PANDA_STATUS", on_status)
+    result = sim_robot(s, LinkConfig("memq://", first_timeout=5.0, timeout=1.0), lcm=lcm, lockstep=lockstep)
+    reference = simulate(s, controller)
+    k = np.searchsorted(reference.logs["t"], np.array(result.t) - 1e-9)
+    return result, reference, k
+
+
+@pytest.mark.parametrize("lockstep", [True, False])
+def test_sim_robot_as_the_driver_equals_the_in_process_run_with_the_delay(lockstep):
+    """arm.command_delay 1: each tick applies the answer to the status before. Even when that
+    answer comes back within the same LCM call as the status (real time: the drain right
+    after publishing), it waits for the next tick; so the two-process loop is the in-process
+    run with CommandDelay, bit for bit, and every tick but the first (the gravity hold) has
+    its answer in time."""
+    result, reference, k = _answered_in_callback(1, lockstep)
+    assert result.stopped is None and result.steps == 30
+    assert (result.commanded, result.late_commands, result.held) == (29, 0, 0)
+    np.testing.assert_array_equal(np.array(result.t), reference.logs["t"][k])
+    np.testing.assert_array_equal(np.array(result.q).T, reference.logs["q"][:, k])
+    # Not the run without the delay: the delay is in the loop.
+    undelayed = simulate(panda(0.03, 0), "ctc").logs["q"][:, k]
+    assert np.abs(np.array(result.q).T - undelayed).max() > 1e-7
+
+
+def test_sim_robot_with_the_ideal_link_equals_the_in_process_run_without_it():
+    result, reference, k = _answered_in_callback(0, True)
+    assert (result.steps, result.commanded, result.late_commands) == (30, 30, 0)
+    np.testing.assert_array_equal(np.array(result.q).T, reference.logs["q"][:, k])
+
+
+def test_robot_commands_default_to_the_drivers_delay_and_take_an_override():
+    from ftismc_drake.cli import _parser as build_parser
+    from ftismc_drake.cli.common import robot_scenario
+
+    parser = build_parser()
+    assert robot_scenario(parser.parse_args(["sim-robot"])).arm.command_delay == 1
+    assert robot_scenario(parser.parse_args(["serve", "--controller", "ctc", "--set", "{arm: {command_delay: 0}}"])).arm.command_delay == 0
+    assert load_scenario("panda.yaml", []).arm.command_delay == 0  # the scenario's own default: no delay
