@@ -3,14 +3,15 @@ talking UDP multicast inside a private network namespace (nothing leaves loopbac
 in-process simulation of the same scenario.
 
     python scripts/robot_latency.py [--scenario panda.yaml] [--controller ftismc_bsp] [--duration 30]
-                                    [--out results/robot_latency]
+                                    [--command-delay 1] [--pin] [--lockstep] [--out results/robot_latency]
 
 Prints, and writes to OUT/robot_latency.json: serve's latency per cycle (status received ->
 command published; and the status's age when its command left: the deadline, from the status's
 publication, so it is the controller's even when sim-robot's own tick takes longer than 1 ms),
 serve's CPU per cycle (to the command, and the whole cycle), the number of 1 ms deadlines missed, sim-robot's counts (ticks answered in time, with an older command, late),
-the tracking RMSE after metrics.rmse_after of both runs and their ratio, and the load average
-before and after (the machine is shared: the figures depend on it). Linux, root (unshare).
+the tracking RMSE after metrics.rmse_after of both runs and their ratio (against the in-process
+run with the same arm.command_delay, and with the other one), and the load average before and
+after (the machine is shared: the figures depend on it). Linux, root (unshare; --pin: taskset).
 """
 
 from __future__ import annotations

@@ -17,13 +17,13 @@ from ftismc_drake.util.validation import ConfigError
 H = 1e-3
 
 
-def _held_then_delayed(initial):
+def _held_then_delayed(initial, samples=1):
     """A sine through a zero-order hold at H (as a controller's output), then the delay; both
     outputs sampled at the middle of each period (t = (k + 1/2) H)."""
     builder = DiagramBuilder()
     source = builder.AddSystem(Sine(np.array([1.0, 2.0]), np.array([50.0, 30.0]), np.array([0.3, 1.1]), 2))
     hold = builder.AddSystem(ZeroOrderHold(H, 2))
-    delay = builder.AddSystem(CommandDelay(2, H, initial))
+    delay = builder.AddSystem(CommandDelay(2, H, initial, samples))
     builder.Connect(source.get_output_port(0), hold.get_input_port())
     builder.Connect(hold.get_output_port(), delay.get_input_port())
     diagram = builder.Build()
@@ -48,10 +48,18 @@ def test_command_delay_applies_the_command_of_the_sample_before_and_initial_firs
     np.testing.assert_array_equal(delayed[1:], held[:-1])
 
 
+def test_command_delay_of_three_samples_holds_initial_three_periods_then_shifts():
+    held, delayed = _held_then_delayed([7.0, -3.0], samples=3)
+    np.testing.assert_array_equal(delayed[:3], [[7.0, -3.0]] * 3)
+    np.testing.assert_array_equal(delayed[3:], held[:-3])
+
+
 @pytest.mark.parametrize("args, message", [
     ((2, 0.0, [0.0, 0.0]), r"^CommandDelay: period must be > 0 s, got 0.0$"),
     ((2, H, [0.0]), r"^CommandDelay: initial must be 2 finite torques, got \[0.0\]$"),
     ((2, H, [0.0, np.nan]), r"^CommandDelay: initial must be 2 finite torques"),
+    ((2, H, [0.0, 0.0], 0), r"^CommandDelay: samples must be an integer >= 1, got 0$"),
+    ((2, H, [0.0, 0.0], 1.5), r"^CommandDelay: samples must be an integer >= 1, got 1.5$"),
 ])
 def test_command_delay_refuses_bad_parameters_in_one_line(args, message):
     with pytest.raises(ValueError, match=message):
@@ -76,6 +84,13 @@ def test_station_with_the_delay_applies_each_command_one_sample_late():
         else:
             np.testing.assert_array_equal(tau[:, 1:], cmd[:, 1:])
         assert np.abs(cmd[:, 2]).max() > 1.0  # a real command, not zeros passing through
+
+
+def test_sim_robot_refuses_a_delay_the_driver_does_not_have():
+    from ftismc_drake.runs.robot import SimRobot
+
+    with pytest.raises(ConfigError, match=r"^arm.command_delay: sim-robot is paced as drake-franka-driver \(1\) or an ideal link \(0\), got 2"):
+        SimRobot(panda(0.1, 2))
 
 
 def test_command_delay_is_refused_on_a_continuous_controller():

@@ -178,12 +178,12 @@ def loopback_robot(lcm, scenario, stop_after=None, make_status=None):
     return on_ready, record
 
 
-def serve_beside_in_process(s, controller):
+def serve_beside_in_process(s, controller, spin=False):
     """(serve over memq:// answered in lockstep by the simulated robot, the in-process run)."""
     reference = simulate(s, controller)
     lcm = DrakeLcm("memq://")
     on_ready, record = loopback_robot(lcm, s)
-    result = serve(s, controller, LinkConfig("memq://", first_timeout=1.0, timeout=1.0, command_timeout=10.0), lcm=lcm,
+    result = serve(s, controller, LinkConfig("memq://", first_timeout=1.0, timeout=1.0, command_timeout=10.0, spin=spin), lcm=lcm,
                    on_ready=on_ready)
     assert result.stopped is None
     # One command per status, t = 0 .. duration; the last is published as serve ends, undelivered.
@@ -211,6 +211,15 @@ def test_serve_over_memq_is_the_in_process_run_bit_for_bit(controller, extra):
     np.testing.assert_array_equal(result.tau_cmd[:, :-1], logs["tau_cmd"][:, 1:k])
     x = logs["x"][:, :k]
     assert np.max(np.abs(x[:, -1] - x[:, 0])) > 1e-3  # it did move
+
+
+def test_serve_spinning_for_its_statuses_computes_the_same_run():
+    """`--spin` (LinkConfig.spin) changes how serve waits, not what it answers."""
+    s = panda(0.05, ["gains: {switching: {kind: saturation}}"])
+    result, logs = serve_beside_in_process(s, "ctc", spin=True)
+    k = result.t.size
+    np.testing.assert_array_equal(result.q, logs["q"][:, :k])
+    np.testing.assert_array_equal(result.tau_cmd[:, :-1], logs["tau_cmd"][:, 1:k])
 
 
 def test_sampled_admittance_is_eq10_exact_under_a_held_force():

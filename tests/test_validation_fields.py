@@ -36,7 +36,7 @@ DOMAINS = {
     "arm.torque_limit": POSITIVE,
     "arm.velocity_limit": POSITIVE,
     "arm.torque_rate_limit": POSITIVE,
-    "arm.command_delay": ("0 or 1 samples", [2, -1, True]),
+    "arm.command_delay": ("a whole number of samples >= 0", [-1, 1.5, True]),
     "mismatch.mass_error_percent": ("x > -100", [-100.0, NAN, INF]),
     "mismatch.length_error_percent": ("x > -100", [-100.0, NAN, INF]),
     "mismatch.payload_kg": NONNEGATIVE,

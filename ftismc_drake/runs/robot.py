@@ -461,6 +461,9 @@ class SimRobot:
         scenario.validate()
         if scenario.control.mode != "discrete":
             raise ConfigError("control.mode", "sim-robot runs a sampled robot: use discrete")
+        if scenario.arm.command_delay > 1:
+            raise ConfigError("arm.command_delay", f"sim-robot is paced as drake-franka-driver (1) or an ideal link (0), "
+                              f"got {scenario.arm.command_delay}: a longer delay is a study in process (`ftismc run`)")
         self.scenario = scenario
         self.period = 1.0 / scenario.control.rate_hz
         self.exchange = exchange

@@ -61,8 +61,9 @@ class ArmConfig:
     command_delay: samples between the status a torque command answers and the period the arm
         applies it over: 0, over the same period (the loop as one diagram, an ideal link); 1, from
         the next tick, as drake-franka-driver does (it publishes a tick's status, then takes the
-        newest command already received: the answer to the tick before; docs/robot.md). Needs
-        control.mode "discrete". `ftismc sim-robot` is then paced as that driver is.
+        newest command already received: the answer to the tick before; docs/robot.md); more, a
+        controller that misses its deadline by that many samples (in process only). Needs
+        control.mode "discrete". `ftismc sim-robot` (0 or 1) is then paced as that driver is.
     """
 
     model: str = "two_link.sdf"
@@ -639,8 +640,8 @@ class Scenario:
             if self.control.mode != "discrete":
                 raise ConfigError("arm.torque_rate_limit", "needs control.mode: discrete (the limit is per controller "
                                   "sample, as libfranka's at 1 kHz); give [] for a continuous run")
-        if a.command_delay not in (0, 1) or isinstance(a.command_delay, bool):
-            raise ConfigError("arm.command_delay", f"must be 0 or 1 samples, got {a.command_delay!r}")
+        if isinstance(a.command_delay, bool) or not isinstance(a.command_delay, int) or a.command_delay < 0:
+            raise ConfigError("arm.command_delay", f"must be a whole number of samples >= 0, got {a.command_delay!r}")
         if a.command_delay and self.control.mode != "discrete":
             raise ConfigError("arm.command_delay", "needs control.mode: discrete (the delay is one controller sample)")
         m = self.mismatch

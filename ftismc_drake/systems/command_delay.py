@@ -21,7 +21,8 @@ from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 
 class CommandDelay(LeafSystem):
-    """tau_applied over [t_k, t_k+1) = tau_cmd sampled at t_k (the value held over [t_k-1, t_k)).
+    """tau_applied over [t_k, t_k+1) = tau_cmd sampled at t_k (the value held over [t_k-1, t_k));
+    with `samples` N, the value held over [t_k-N, t_k-N+1).
 
     Drake updates every discrete state at t_k from the values before the update, when the
     controller's zero-order hold still outputs sample k-1: this hold's update takes that value,
@@ -30,30 +31,38 @@ class CommandDelay(LeafSystem):
     times with the controller's samples.
 
     n: the number of joints.  period: the controller's sample period, s (> 0).
-    initial: the torque over the first sample, before any command (n), N m.
+    initial: the torque over the first `samples` periods, before any command (n), N m.
+    samples: the delay in periods (>= 1): 1 is the driver's; more, a controller that misses
+        its deadline by that many periods (a study of latency, not a driver's behaviour).
 
     Input  `commanded`: the controller's torque, held over each sample (n), N m.
-    Output `delayed`: the torque applied (n), N m.  State: [that torque; 1 once a sample ended].
+    Output `delayed`: the torque applied (n), N m.
+    State: [the torques of the last `samples` periods, oldest first (samples n); 1 once a
+        sample ended].
     """
 
-    def __init__(self, n: int, period: float, initial: Sequence[float]):
+    def __init__(self, n: int, period: float, initial: Sequence[float], samples: int = 1):
         super().__init__()
         start = np.asarray(initial, dtype=float)
         if not (math.isfinite(period) and period > 0.0):
             raise ValueError(f"CommandDelay: period must be > 0 s, got {period}")
         if start.shape != (n,) or not np.all(np.isfinite(start)):
             raise ValueError(f"CommandDelay: initial must be {n} finite torques, got {start.tolist()}")
-        self.period, self._n = float(period), n
+        if isinstance(samples, bool) or int(samples) != samples or samples < 1:
+            raise ValueError(f"CommandDelay: samples must be an integer >= 1, got {samples!r}")
+        self.period, self._n, self.samples = float(period), n, int(samples)
         self._input = self.DeclareVectorInputPort("commanded", n)
-        # [the torque held (n); 1 once the first sample has ended]
-        self._state = self.DeclareDiscreteState(np.concatenate([start, [0.0]]))
+        self._state = self.DeclareDiscreteState(np.concatenate([np.tile(start, self.samples), [0.0]]))
         self.DeclareVectorOutputPort("delayed", n, lambda c, o: o.SetFromVector(c.get_discrete_state(self._state).value()[:n]),
                                      {self.discrete_state_ticket(self._state)})
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        x = context.get_discrete_state(self._state).value()
         # The update at the start (no sample has ended: the controller's hold still outputs its
-        # initial zero) keeps `initial` for the first period, as a robot without a command holds itself.
-        started = context.get_discrete_state(self._state).value()[self._n] != 0.0
-        held = self._input.Eval(context) if started else context.get_discrete_state(self._state).value()[: self._n]
-        discrete_state.get_mutable_vector(self._state).SetFromVector(np.concatenate([held, [1.0]]))
+        # initial zero) keeps `initial`, as a robot without a command holds itself.
+        if x[-1] == 0.0:
+            discrete_state.get_mutable_vector(self._state).SetFromVector(np.concatenate([x[:-1], [1.0]]))
+            return
+        discrete_state.get_mutable_vector(self._state).SetFromVector(
+            np.concatenate([x[self._n:-1], self._input.Eval(context), [1.0]]))
