@@ -21,7 +21,7 @@ def _held_then_delayed(initial, samples=1):
     """A sine through a zero-order hold at H (as a controller's output), then the delay; both
     outputs sampled at the middle of each period (t = (k + 1/2) H)."""
     builder = DiagramBuilder()
-    source = builder.AddSystem(Sine(np.array([1.0, 2.0]), np.array([50.0, 30.0]), np.array([0.3, 1.1]), 2))
+    source = builder.AddSystem(Sine(np.array([1.0, 2.0]), np.array([50.0, 30.0]), np.array([0.3, 1.1])))
     hold = builder.AddSystem(ZeroOrderHold(H, 2))
     delay = builder.AddSystem(CommandDelay(2, H, initial, samples))
     builder.Connect(source.get_output_port(0), hold.get_input_port())
