@@ -389,3 +389,79 @@ def test_damping_ratio_floor_hand_worked_on_both_sides_of_the_lag_term():
     simulator.AdvanceTo(0.5 * H)
     assert system.GetOutputPort("stiffness").Eval(context)[0] == pytest.approx(2000.0)
     assert system.GetOutputPort("damping").Eval(context)[0] == pytest.approx(200.0)
+
+
+def test_need_signs_on_both_sides_of_each_threshold():
+    # r_on = 0.5 of a 2 rad/s limit is 1 rad/s; s_on = 0.9 of 12 N m is 10.8 N m; E_on = 1 mJ.
+    from ftismc_drake.systems.stabilizers.lag_damping import LagDampingParams, need_signs
+
+    p = LagDampingParams(need_damping_ratio=1.0, need_joint_speed=0.5, need_torque=0.9, need_energy=1e-3)
+    v_lim, t_lim = np.array([2.0, np.inf]), np.array([87.0, 12.0])
+    calm = (np.array([0.99, 50.0]), v_lim, np.array([-78.0, 10.7]), t_lim, -0.9e-3)
+    assert need_signs(*calm, p) == (False, False, False)  # an infinite limit is never approached
+    assert need_signs(np.array([-1.01, 0.0]), *calm[1:], p) == (True, False, False)
+    assert need_signs(calm[0], v_lim, np.array([0.0, -10.9]), t_lim, -0.9e-3, p) == (False, True, False)
+    assert need_signs(*calm[:4], -1.1e-3, p) == (False, False, True)
+    assert need_signs(np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0), 0.0, p) == (False, False, False)
+    off = LagDampingParams(need_damping_ratio=1.0, need_joint_speed=0.0)  # the joint-speed sign off
+    assert need_signs(np.array([1.99, 0.0]), *calm[1:], off)[0] is False
+
+
+def test_need_driven_ratio_hand_worked_engaged_and_not():
+    # k_m = 20 kg, K_hat = 10000 N/m: 2 zeta sqrt(k_m K) = 894.43 N s/m for zeta = 1.
+    from ftismc_drake.systems.stabilizers.lag_damping import LagDampingParams, required_damping
+
+    p = LagDampingParams(safety_factor=2.0, need_damping_ratio=1.0)
+    assert required_damping(10000.0, 0.0, 20.0, p) == 0.0  # no sign: the lag's share alone (the true force)
+    assert required_damping(10000.0, 0.02, 20.0, p) == 2.0 * 0.02 * 10000.0
+    assert required_damping(10000.0, 0.0, 20.0, p, engaged=True) == pytest.approx(2.0 * math.sqrt(2e5))
+    assert required_damping(10000.0, 0.05, 20.0, p, engaged=True) == pytest.approx(1000.0)  # the lag term larger
+    both = LagDampingParams(damping_ratio=0.5, need_damping_ratio=0.3)  # the larger ratio counts
+    assert required_damping(10000.0, 0.0, 20.0, both, engaged=True) == pytest.approx(math.sqrt(2e5))
+    assert required_damping(10000.0, 0.0, 20.0, both) == pytest.approx(math.sqrt(2e5))
+
+
+def test_need_driven_lag_damping_system_first_samples():
+    # One axis, h = 1 ms, k_m = 20 kg, no lag. Sample 1: f = -0.2 N, v = 0.1 m/s: K_hat = 0.02 /
+    # (h 0.01) = 2000 N/m (as above) and W = h f v = -2e-5 J; joints calm. After it the need
+    # output and the damping are read: below E_on = 1e-4 J nothing is engaged; above, 2 sqrt(20 2000) = 400.
+    from ftismc_drake.systems.stabilizers.lag_damping import LagDamping, LagDampingParams
+    from ftismc_drake.systems.stabilizers.passivity import observed_energy
+
+    def after_one_sample(params, joint_speed=0.5, torque=5.0):
+        system = LagDamping(1, H, 0.0, params, mass=20.0, velocity_limit=[2.0], num_positions=1, torque_limit=[12.0])
+        simulator = Simulator(system)
+        context = simulator.get_mutable_context()
+        system.GetInputPort("velocity").FixValue(context, [0.1])
+        system.GetInputPort("force").FixValue(context, [-0.2])
+        system.GetInputPort("plant_state").FixValue(context, [0.0, joint_speed])
+        system.GetInputPort("torque").FixValue(context, [torque])
+        simulator.AdvanceTo(0.5 * H)
+        return [system.GetOutputPort(name).Eval(context)[0] for name in ("need", "damping", "stiffness")]
+
+    calm = LagDampingParams(need_damping_ratio=1.0, need_joint_speed=0.5, need_energy=1e-4)
+    assert after_one_sample(calm) == [0.0, 0.0, pytest.approx(2000.0)]
+    assert after_one_sample(calm, joint_speed=1.2)[:2] == [1.0, pytest.approx(400.0)]  # 0.6 of the limit
+    assert after_one_sample(calm, torque=-11.0)[:2] == [1.0, pytest.approx(400.0)]    # 0.92 of the limit
+    given_back = LagDampingParams(need_damping_ratio=1.0, need_energy=1e-5)
+    assert after_one_sample(given_back)[:2] == [1.0, pytest.approx(400.0)]
+    assert observed_energy(0.0, np.array([-0.2]), np.array([0.1]), H) == pytest.approx(-2e-5)
+    # With the lag term: W = h f v + tau_l (f - f_prev) v = -2e-5 + 0.02 (-0.1) 0.1.
+    assert observed_energy(0.0, np.array([-0.2]), np.array([0.1]), H, 0.02, np.array([-0.1])) == pytest.approx(-2.2e-4)
+
+
+def test_need_driven_term_off_leaves_the_system_as_it_was():
+    from ftismc_drake.systems.stabilizers.lag_damping import LagDamping, LagDampingParams
+    from ftismc_drake.util.validation import ConfigError
+
+    off = LagDamping(1, H, 0.0, LagDampingParams(), mass=20.0, velocity_limit=[2.0], num_positions=1,
+                     torque_limit=[12.0])
+    assert not off.HasOutputPort("need") and not off.HasInputPort("plant_state") and not off.HasInputPort("torque")
+    context = off.CreateDefaultContext()
+    assert context.num_discrete_state_groups() == 1 and context.get_discrete_state(0).size() == 4
+    for name, bad in (("need_damping_ratio", -0.1), ("need_joint_speed", 1.5), ("need_joint_speed", -0.1),
+                      ("need_torque", 0.0), ("need_torque", 1.1), ("need_energy", -1e-3)):
+        with pytest.raises(ConfigError, match=name):
+            LagDampingParams(**{name: bad}).validate("lag_damping")
+    with pytest.raises(ValueError, match="torque_limit"):
+        LagDamping(1, H, 0.0, LagDampingParams(need_damping_ratio=1.0), torque_limit=[0.0])

@@ -243,11 +243,13 @@ def admittance_filter(scenario: Scenario, sampled: bool = False) -> System:
 
 
 def add_stabilizer(builder: DiagramBuilder, scenario: Scenario, force_port: OutputPort, admittance: System,
-                   station: StationPorts, model_plant: MultibodyPlant, model_task: TaskSelection) -> tuple[OutputPort, dict]:
+                   station: StationPorts, model_plant: MultibodyPlant, model_task: TaskSelection,
+                   controller_torque: OutputPort | None = None) -> tuple[OutputPort, dict]:
     """What sits between the force read and the admittance filter (admittance.stabilizer):
     the passivity controller, whose port velocity the robot measures through its own model; or,
     for the variable admittance, the instability index of the force read. Sampled at the
-    controller's rate. Returns (the force the admittance filter reads, {name: system})."""
+    controller's rate. `controller_torque`: the controller's command, which lag_damping's
+    need-driven term reads. Returns (the force the admittance filter reads, {name: system})."""
     adm, d = scenario.admittance, scenario.task_dim
     period = 1.0 / scenario.control.rate_hz
     if adm.stabilizer == "passivity":
@@ -269,14 +271,33 @@ def add_stabilizer(builder: DiagramBuilder, scenario: Scenario, force_port: Outp
         if adm.stabilizer == "lag_damping":
             velocity = builder.AddNamedSystem("port_velocity", PortVelocity(model_plant, model_task))
             lag = builder.AddNamedSystem("lag_damping", LagDamping(d, period, read_lag(scenario, True), adm.lag_damping,
-                                                                    max(adm.mass)))
+                                                                    max(adm.mass), **need_limits(scenario, model_plant)))
             builder.Connect(station.output(STATE), velocity.GetInputPort("plant_state"))
+            if lag.HasInputPort("plant_state"):
+                builder.Connect(station.output(STATE), lag.GetInputPort("plant_state"))
+            if lag.HasInputPort("torque"):
+                builder.Connect(controller_torque, lag.GetInputPort("torque"))
             builder.Connect(force_port, lag.GetInputPort("force"))
             builder.Connect(velocity.GetOutputPort("velocity"), lag.GetInputPort("velocity"))
             builder.Connect(lag.GetOutputPort("damping"), admittance.GetInputPort("damping_floor"))
             systems.update(port_velocity=velocity, lag_damping=lag)
         return force_port, systems
     return force_port, {}
+
+
+def need_limits(scenario: Scenario, model_plant: MultibodyPlant) -> dict:
+    """With lag_damping.need_damping_ratio, the joint velocity and torque limits its signs read:
+    arm.velocity_limit and arm.torque_limit, else the controller's model's own (a robot's
+    controller knows its arm's); a limit infinite on every joint is no sign."""
+    if not scenario.admittance.lag_damping.need_damping_ratio > 0:
+        return {}
+    a, model = scenario.arm, model_limits(model_plant)
+    velocity = tuple(float(v) for v in a.velocity_limit) or tuple(model.velocity)
+    torque = tuple(float(v) for v in a.torque_limit) or tuple(model.torque)
+    speed_sign = scenario.admittance.lag_damping.need_joint_speed > 0 and np.any(np.isfinite(velocity))
+    return {"velocity_limit": velocity if speed_sign else (),
+            "num_positions": model_plant.num_positions(),
+            "torque_limit": torque if np.any(np.isfinite(torque)) else ()}
 
 
 def add_contact_observer(builder: DiagramBuilder, scenario: Scenario, force_port: OutputPort, station: StationPorts,
@@ -322,6 +343,8 @@ def stabilizer_signals(stabilizer: dict, admittance: System) -> dict:
                    "admittance_gains": admittance.GetOutputPort("gains"), "tank": admittance.GetOutputPort("tank")}
         if "lag_damping" in stabilizer:
             signals["lag_stiffness"] = stabilizer["lag_damping"].GetOutputPort("stiffness")
+            if stabilizer["lag_damping"].HasOutputPort("need"):
+                signals["lag_need"] = stabilizer["lag_damping"].GetOutputPort("need")
         return signals
     return {}
 
@@ -364,7 +387,7 @@ def wire_controller_side(builder: DiagramBuilder, scenario: Scenario, side: Cont
     station.connect_command(builder, ctrl.GetOutputPort("generalized_force"))
     side.force_port, side.systems = add_sensing(builder, scenario, station, side.model_plant, side.spec.task)
     stabilized, stabilizer = add_stabilizer(builder, scenario, side.force_port, admittance, station,
-                                            side.model_plant, side.spec.task)
+                                            side.model_plant, side.spec.task, ctrl.GetOutputPort("generalized_force"))
     side.systems.update(stabilizer)
     builder.Connect(stabilized, admittance.GetInputPort("force"))
     return side

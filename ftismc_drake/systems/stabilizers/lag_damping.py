@@ -23,6 +23,22 @@ estimate sets the damping, as in Tsumugiwa et al. 2002), whatever the force read
 hand on a light admittance mass is a lightly damped mass-spring even with the true force (20 kg
 on 10000 N/m with 20 N s/m: zeta = 0.022), whose first swing overshoots the hand's goal.
 
+With a need-driven ratio zeta_n > 0 (`need_damping_ratio`), the ratio term is engaged only while a
+measured sign of trouble is present, so the loops that never show one keep the damping they had:
+
+    engaged_k = (max_i |qdot_i| / qdot_max_i > r_on) or (max_i |tau_i| / tau_max_i > s_on) or (W_k < -E_on)
+    (the first only with r_on > 0)
+    zeta_k    = max(zeta_min, zeta_n if engaged_k else 0)
+
+the first sign the arm's joint speeds against their limits, before the robot's own velocity
+reflex stops it (Flacco, De Luca and Khatib 2015, IEEE T-RO 31(3), slow the task as a joint
+nears its velocity bound; here the admittance's reference is slowed by its damping), the second
+the controller's torque command against the actuators' limits (the inner loop can no longer
+follow the reference it is given), the third the energy the port has given back, W_k the passivity observer's sum of the force read and the
+port velocity (Hannaford and Ryu 2002, eq 7; with the lag term of passivity.py). Detection then
+damping, as Dimeas and Aspragathos 2016 raise the damping on their index; the variable
+admittance's fall time returns the damping once the sign is gone.
+
 With `contact_observer` (station/diagram.py) the force the admittance reads gains what a
 momentum observer of the whole external force sees beyond the force read: f_read + f_ext_hat -
 L f_read, L the observer's own first-order lag 1/K_O. A tool on a table with the human's force
@@ -36,7 +52,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
-from ftismc_drake.util.validation import require_nonnegative, require_positive
+from ftismc_drake.systems.stabilizers.passivity import observed_energy
+from ftismc_drake.util.validation import ConfigError, require_nonnegative, require_positive
 
 
 @dataclass
@@ -54,6 +71,14 @@ class LagDampingParams:
     contact_observer: with the true force or a sensor, also read the external force that a
         momentum observer (sensing.observer's gain and rate) sees beyond the force read, e.g. a
         table's (module docstring); tau_l is then the observer's 1/K_O.
+    need_damping_ratio: zeta_n (dimensionless, >= 0): the damping ratio of the ratio term while a
+        sign of need is present (module docstring); 0 (the default): no need-driven term.
+    need_joint_speed: r_on, the share of a joint's velocity limit (0 <= r_on <= 1) above which the
+        arm's joint speed is a sign of need; 0 (the default): not a sign (docs/stability.md: on
+        the Panda it fires in loops that were stable without it).
+    need_torque: s_on, the share of a joint's torque limit (0 < s_on <= 1) above which the
+        controller's torque command is a sign of need.
+    need_energy: E_on, J (>= 0): the port's observed energy below -E_on is a sign of need.
     """
 
     safety_factor: float = 2.0
@@ -62,6 +87,10 @@ class LagDampingParams:
     max_damping: float = 2000.0
     damping_ratio: float = 0.0
     contact_observer: bool = False
+    need_damping_ratio: float = 0.0
+    need_joint_speed: float = 0.0
+    need_torque: float = 0.9
+    need_energy: float = 0.001
 
     def validate(self, prefix: str) -> None:
         require_positive(f"{prefix}.safety_factor", self.safety_factor)
@@ -69,6 +98,14 @@ class LagDampingParams:
         require_positive(f"{prefix}.min_speed", self.min_speed)
         require_positive(f"{prefix}.max_damping", self.max_damping)
         require_nonnegative(f"{prefix}.damping_ratio", self.damping_ratio)
+        require_nonnegative(f"{prefix}.need_damping_ratio", self.need_damping_ratio)
+        if not 0.0 <= self.need_joint_speed <= 1.0:
+            raise ConfigError(f"{prefix}.need_joint_speed", f"must be in [0, 1] (a share of the velocity limit; "
+                                                            f"0: off), got {self.need_joint_speed}")
+        if not 0.0 < self.need_torque <= 1.0:
+            raise ConfigError(f"{prefix}.need_torque", f"must be in (0, 1] (a share of the torque limit), "
+                                                       f"got {self.need_torque}")
+        require_nonnegative(f"{prefix}.need_energy", self.need_energy)
 
 
 def stiffness_step(num: float, den: float, force: np.ndarray, previous: np.ndarray, velocity: np.ndarray,
@@ -81,25 +118,44 @@ def stiffness_step(num: float, den: float, force: np.ndarray, previous: np.ndarr
     return num, den, max(0.0, num / max(den, floor))
 
 
-def required_damping(stiffness: float, lag: float, mass: float, params: LagDampingParams) -> float:
+def required_damping(stiffness: float, lag: float, mass: float, params: LagDampingParams,
+                     engaged: bool = False) -> float:
     """b_req of the module docstring for K_hat = `stiffness` (N/m), tau_l = `lag` (s) and the
-    admittance mass k_m = `mass` (kg), capped at max_damping (N s/m)."""
+    admittance mass k_m = `mass` (kg), capped at max_damping (N s/m); `engaged`: a sign of need
+    is present (the need-driven ratio counts)."""
     # Tsumugiwa et al. 2002: the damping from the estimated stiffness; the ratio term is the
     # mass-spring's 2 zeta sqrt(m k).
-    ratio = 2.0 * params.damping_ratio * float(np.sqrt(mass * stiffness)) if params.damping_ratio > 0 else 0.0
+    zeta = max(params.damping_ratio, params.need_damping_ratio) if engaged else params.damping_ratio
+    ratio = 2.0 * zeta * float(np.sqrt(mass * stiffness)) if zeta > 0 else 0.0
     return min(params.max_damping, max(params.safety_factor * lag * stiffness, ratio))
 
 
+def need_signs(joint_velocity: np.ndarray, velocity_limit: np.ndarray, torque: np.ndarray, torque_limit: np.ndarray,
+               energy: float, params: LagDampingParams) -> tuple[bool, bool, bool]:
+    """(a joint's speed above r_on of its limit, a joint's torque command above s_on of its
+    limit, the observed energy below -E_on): the module docstring's signs of need. An infinite
+    limit is never approached; empty arrays show no sign."""
+    fast = params.need_joint_speed > 0 and bool(np.any(np.abs(joint_velocity) / velocity_limit > params.need_joint_speed))
+    clipped = bool(np.any(np.abs(torque) / torque_limit > params.need_torque))
+    return fast, clipped, bool(energy < -params.need_energy)
+
+
 class LagDamping(LeafSystem):
-    """b_req = max(gamma tau_l K_hat, 2 zeta_min sqrt(k_m K_hat)) every `period` s (module docstring).
+    """b_req = max(gamma tau_l K_hat, 2 zeta sqrt(k_m K_hat)) every `period` s (module docstring).
 
     Input  `force` (d), N: the force the admittance reads.  Input `velocity` (d), m/s: the port's.
     Output `damping` (1), N s/m: `required_damping`, held between samples.  Output `stiffness` (1), N/m: K_hat.
     Discrete state: [N; D; K_hat; f_{k-1} (d)], zero at the start.
     `mass`: k_m, kg, for the damping-ratio term (the heaviest axis's: the ratio is least there).
+    With params.need_damping_ratio > 0 also output `need` (1: 1 while engaged, else 0), and the
+    state gains [W; engaged], zero at the start; with a `velocity_limit` (the n joints' rate
+    limits, rad/s; inf: none) input `plant_state` ([q; v], `num_positions` + n), with a
+    `torque_limit` (N m per joint) input `torque` (the controller's command). Without them the
+    sign is not read.
     """
 
-    def __init__(self, d: int, period: float, lag: float, params: LagDampingParams, mass: float = 0.0):
+    def __init__(self, d: int, period: float, lag: float, params: LagDampingParams, mass: float = 0.0,
+                 velocity_limit=(), num_positions: int | None = None, torque_limit=()):
         super().__init__()
         if not period > 0:
             raise ValueError(f"LagDamping.period: must be > 0 s, got {period}")
@@ -109,19 +165,48 @@ class LagDamping(LeafSystem):
             raise ValueError(f"LagDamping.mass: must be >= 0 kg, got {mass}")
         params.validate("LagDamping")
         self.period, self.lag, self.params, self.mass = float(period), float(lag), params, float(mass)
+        self._d = d
+        self._need = params.need_damping_ratio > 0
+        self._limit, self._torque_limit = (np.asarray(a, dtype=float) for a in (velocity_limit, torque_limit))
+        for name, limit in (("velocity_limit", self._limit), ("torque_limit", self._torque_limit)):
+            if limit.size and not np.all(limit > 0):
+                raise ValueError(f"LagDamping.{name}: must be > 0 on every joint, got {list(limit)}")
         self._force = self.DeclareVectorInputPort("force", d)
         self._velocity = self.DeclareVectorInputPort("velocity", d)
-        self._state = self.DeclareDiscreteState(3 + d)
+        self._state = self.DeclareDiscreteState(3 + d + (2 if self._need else 0))
+        if self._need:
+            n = self._limit.size
+            if n and num_positions is None:
+                raise ValueError("LagDamping.num_positions: needed with a velocity_limit")
+            self._nq = int(num_positions or 0)
+            self._plant_state = self.DeclareVectorInputPort("plant_state", self._nq + n) if n else None
+            m = self._torque_limit.size
+            self._torque = self.DeclareVectorInputPort("torque", m) if m else None
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         ticket = {self.discrete_state_ticket(self._state)}
-        self.DeclareVectorOutputPort("damping", 1, lambda c, o: o.SetAtIndex(0, required_damping(
-                                         c.get_discrete_state(self._state)[2], self.lag, self.mass, params)),
+        self.DeclareVectorOutputPort("damping", 1, lambda c, o: o.SetAtIndex(0, self._damping(c)),
                                      prerequisites_of_calc=ticket)
         self.DeclareVectorOutputPort("stiffness", 1, lambda c, o: o.SetAtIndex(0, c.get_discrete_state(self._state)[2]),
                                      prerequisites_of_calc=ticket)
+        if self._need:
+            self.DeclareVectorOutputPort("need", 1, lambda c, o: o.SetAtIndex(0, c.get_discrete_state(self._state)[4 + d]),
+                                         prerequisites_of_calc=ticket)
+
+    def _damping(self, context: Context) -> float:
+        x = context.get_discrete_state(self._state)
+        return required_damping(x[2], self.lag, self.mass, self.params, self._need and x[4 + self._d] > 0.5)
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        d = self._d
         x = context.get_discrete_state(self._state).value()
-        force = self._force.Eval(context)
-        num, den, k = stiffness_step(x[0], x[1], force, x[3:], self._velocity.Eval(context), self.period, self.params)
-        discrete_state.set_value(self._state, np.concatenate([[num, den, k], force]))
+        force, velocity = self._force.Eval(context), self._velocity.Eval(context)
+        previous = x[3: 3 + d]
+        num, den, k = stiffness_step(x[0], x[1], force, previous, velocity, self.period, self.params)
+        state = [[num, den, k], force]
+        if self._need:
+            energy = observed_energy(x[3 + d], force, velocity, self.period, self.lag, previous)
+            joints = self._plant_state.Eval(context)[self._nq:] if self._plant_state is not None else np.zeros(0)
+            torque = self._torque.Eval(context) if self._torque is not None else np.zeros(0)
+            signs = need_signs(joints, self._limit, torque, self._torque_limit, energy, self.params)
+            state.append([energy, 1.0 if any(signs) else 0.0])
+        discrete_state.set_value(self._state, np.concatenate(state))

@@ -47,6 +47,16 @@ class PassivityParams:
         require_nonnegative(f"{prefix}.min_speed", self.min_speed)
 
 
+def observed_energy(energy: float, force: np.ndarray, velocity: np.ndarray, period: float, lag: float = 0.0,
+                    previous: np.ndarray | None = None) -> float:
+    """W_k of the observer alone (Hannaford and Ryu 2002, eq 7, with the lag term of
+    `passivity_step`), J."""
+    energy = energy + period * float(force @ velocity)
+    if lag and previous is not None:
+        energy += lag * float((force - previous) @ velocity)
+    return energy
+
+
 def passivity_step(energy: float, force: np.ndarray, velocity: np.ndarray, period: float,
                    max_damping: float, min_speed: float, lag: float = 0.0,
                    previous: np.ndarray | None = None) -> tuple[float, float]:
@@ -58,9 +68,7 @@ def passivity_step(energy: float, force: np.ndarray, velocity: np.ndarray, perio
     Controller (eq 9, Ryu et al. 2004 eq 10): alpha_k = -W_k / (h |v_k|^2) while W_k < 0, capped
     at max_damping; the energy it dissipates, h alpha_k |v_k|^2, is added back to W_k.
     """
-    energy = energy + period * float(force @ velocity)
-    if lag and previous is not None:
-        energy += lag * float((force - previous) @ velocity)
+    energy = observed_energy(energy, force, velocity, period, lag, previous)
     speed2 = float(velocity @ velocity)
     alpha = 0.0
     if energy < 0.0 and speed2 > min_speed * min_speed:
