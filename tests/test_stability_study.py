@@ -193,3 +193,25 @@ def test_the_paper_arm_gets_the_runaway_reflex_and_the_panda_keeps_its_limits():
     cell = Cell("ctc", 300.0, 20.0, 20.0, "truth", "none")
     assert cell_scenario(load_scenario(), cell, StudySpec()).arm.velocity_limit == [RUNAWAY_RATE] * 2
     assert cell_scenario(load_scenario("panda.yaml"), cell, StudySpec()).arm.velocity_limit == []
+
+
+def test_need_driven_lag_damping_reads_the_torque_command_and_the_limits_only_when_on():
+    from ftismc_drake.station.diagram import need_limits
+
+    panda = load_scenario("panda.yaml")
+    on = apply_overrides(panda, "{admittance: {stabilizer: lag_damping, lag_damping: {need_damping_ratio: 1.0}}}")
+    built = build_diagram(on, "ctc")
+    lag = built.diagram.GetSubsystemByName("lag_damping")
+    assert lag.HasInputPort("torque") and not lag.HasInputPort("plant_state")  # the joint-speed sign off by default
+    assert "lag_need" in built.log_layout
+    limits = need_limits(on, built.model_plant)
+    assert limits["torque_limit"] == (87.0,) * 4 + (12.0,) * 3 and limits["velocity_limit"] == ()
+    speed = apply_overrides(on, "{admittance: {lag_damping: {need_joint_speed: 0.5}}}")
+    assert need_limits(speed, built.model_plant)["velocity_limit"] == (2.175,) * 4 + (2.61,) * 3
+    assert build_diagram(speed, "ctc").diagram.GetSubsystemByName("lag_damping").HasInputPort("plant_state")
+    # The paper's arm has no torque limit: no torque sign (and no port); the option off: none of it.
+    paper = apply_overrides(load_scenario(), "{admittance: {stabilizer: lag_damping, lag_damping: {need_damping_ratio: 1.0}}}")
+    assert need_limits(paper, build_diagram(paper, "ctc").model_plant)["torque_limit"] == ()
+    plain = apply_overrides(panda, "{admittance: {stabilizer: lag_damping}}")
+    assert need_limits(plain, built.model_plant) == {}
+    assert not build_diagram(plain, "ctc").diagram.GetSubsystemByName("lag_damping").HasOutputPort("need")
