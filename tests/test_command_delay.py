@@ -17,13 +17,13 @@ from ftismc_drake.util.validation import ConfigError
 H = 1e-3
 
 
-def _held_then_delayed(initial, samples=1):
+def _held_then_delayed(initial, samples=1, late_fraction=0.0, seed=0):
     """A sine through a zero-order hold at H (as a controller's output), then the delay; both
     outputs sampled at the middle of each period (t = (k + 1/2) H)."""
     builder = DiagramBuilder()
     source = builder.AddSystem(Sine(np.array([1.0, 2.0]), np.array([50.0, 30.0]), np.array([0.3, 1.1])))
     hold = builder.AddSystem(ZeroOrderHold(H, 2))
-    delay = builder.AddSystem(CommandDelay(2, H, initial, samples))
+    delay = builder.AddSystem(CommandDelay(2, H, initial, samples, late_fraction, seed))
     builder.Connect(source.get_output_port(0), hold.get_input_port())
     builder.Connect(hold.get_output_port(), delay.get_input_port())
     diagram = builder.Build()
@@ -48,6 +48,19 @@ def test_command_delay_applies_the_command_of_the_sample_before_and_initial_firs
     np.testing.assert_array_equal(delayed[1:], held[:-1])
 
 
+def test_command_delay_with_late_answers_keeps_the_last_command_on_a_late_tick():
+    """late_fraction 0.5, seed 5: the ticks whose draw (numpy's generator seeded [5, k]) is
+    below 0.5 keep what the tick before applied; the others apply the hold's value of the
+    period before, so a late command is skipped, never applied a tick after."""
+    held, delayed = _held_then_delayed([7.0, -3.0], late_fraction=0.5, seed=5)
+    late = [np.random.default_rng([5, k]).random() < 0.5 for k in range(1, 6)]
+    assert any(late) and not all(late)  # both sides of the draw in these five ticks
+    expected = [np.array([7.0, -3.0])]
+    for k in range(1, 6):
+        expected.append(expected[-1] if late[k - 1] else held[k - 1])
+    np.testing.assert_array_equal(delayed, np.array(expected))
+
+
 def test_command_delay_of_three_samples_holds_initial_three_periods_then_shifts():
     held, delayed = _held_then_delayed([7.0, -3.0], samples=3)
     np.testing.assert_array_equal(delayed[:3], [[7.0, -3.0]] * 3)
@@ -60,6 +73,9 @@ def test_command_delay_of_three_samples_holds_initial_three_periods_then_shifts(
     ((2, H, [0.0, np.nan]), r"^CommandDelay: initial must be 2 finite torques"),
     ((2, H, [0.0, 0.0], 0), r"^CommandDelay: samples must be an integer >= 1, got 0$"),
     ((2, H, [0.0, 0.0], 1.5), r"^CommandDelay: samples must be an integer >= 1, got 1.5$"),
+    ((2, H, [0.0, 0.0], 1, 1.0), r"^CommandDelay: late_fraction must be in \[0, 1\), with samples 1, got 1.0$"),
+    ((2, H, [0.0, 0.0], 2, 0.1), r"^CommandDelay: late_fraction must be in \[0, 1\), with samples 1, got 0.1$"),
+    ((2, H, [0.0, 0.0], 1, 0.1, -1), r"^CommandDelay: seed must be an integer >= 0, got -1$"),
 ])
 def test_command_delay_refuses_bad_parameters_in_one_line(args, message):
     with pytest.raises(ValueError, match=message):
@@ -91,6 +107,13 @@ def test_sim_robot_refuses_a_delay_the_driver_does_not_have():
 
     with pytest.raises(ConfigError, match=r"^arm.command_delay: sim-robot is paced as drake-franka-driver \(1\) or an ideal link \(0\), got 2"):
         SimRobot(panda(0.1, 2))
+
+
+def test_sim_robot_refuses_simulated_late_answers():
+    from ftismc_drake.runs.robot import SimRobot
+
+    with pytest.raises(ConfigError, match=r"^arm.late_command_fraction: sim-robot's late answers are the link's own"):
+        SimRobot(panda(0.1, 1, ["arm: {late_command_fraction: 0.1}"]))
 
 
 def test_command_delay_is_refused_on_a_continuous_controller():

@@ -464,6 +464,8 @@ class SimRobot:
         if scenario.arm.command_delay > 1:
             raise ConfigError("arm.command_delay", f"sim-robot is paced as drake-franka-driver (1) or an ideal link (0), "
                               f"got {scenario.arm.command_delay}: a longer delay is a study in process (`ftismc run`)")
+        if scenario.arm.late_command_fraction:
+            raise ConfigError("arm.late_command_fraction", "sim-robot's late answers are the link's own: set it 0")
         self.scenario = scenario
         self.period = 1.0 / scenario.control.rate_hz
         self.exchange = exchange

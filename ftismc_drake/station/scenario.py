@@ -64,6 +64,11 @@ class ArmConfig:
         newest command already received: the answer to the tick before; docs/robot.md); more, a
         controller that misses its deadline by that many samples (in process only). Needs
         control.mode "discrete". `ftismc sim-robot` (0 or 1) is then paced as that driver is.
+    late_command_fraction: with command_delay 1, in process only: the share of ticks (0 <= p <
+        1) whose answer comes after the next status, so that the tick applies the command the
+        tick before applied (what `ftismc sim-robot` counts "with an older command"); drawn per
+        sample with late_command_seed (systems/command_delay.py). 0: every answer in time.
+    late_command_seed: the seed of those draws (integer >= 0).
     """
 
     model: str = "two_link.sdf"
@@ -77,6 +82,8 @@ class ArmConfig:
     velocity_limit: list[float] = field(default_factory=list)
     torque_rate_limit: list[float] = field(default_factory=list)
     command_delay: int = 0
+    late_command_fraction: float = 0.0
+    late_command_seed: int = 0
 
 
 @dataclass
@@ -642,6 +649,12 @@ class Scenario:
                                   "sample, as libfranka's at 1 kHz); give [] for a continuous run")
         if isinstance(a.command_delay, bool) or not isinstance(a.command_delay, int) or a.command_delay < 0:
             raise ConfigError("arm.command_delay", f"must be a whole number of samples >= 0, got {a.command_delay!r}")
+        if not 0.0 <= a.late_command_fraction < 1.0:
+            raise ConfigError("arm.late_command_fraction", f"must be in [0, 1), got {a.late_command_fraction!r}")
+        if a.late_command_fraction and a.command_delay != 1:
+            raise ConfigError("arm.late_command_fraction", "needs arm.command_delay: 1 (late answers of the driver's link)")
+        if isinstance(a.late_command_seed, bool) or not isinstance(a.late_command_seed, int) or a.late_command_seed < 0:
+            raise ConfigError("arm.late_command_seed", f"must be an integer >= 0, got {a.late_command_seed!r}")
         if a.command_delay and self.control.mode != "discrete":
             raise ConfigError("arm.command_delay", "needs control.mode: discrete (the delay is one controller sample)")
         m = self.mismatch

@@ -295,7 +295,9 @@ def add_actuation(builder: DiagramBuilder, scenario: Scenario, plant: MultibodyP
         plant.SetPositions(context, np.asarray(scenario.arm.q0, dtype=float))
         hold = -plant.CalcGravityGeneralizedForces(context)
     if scenario.arm.command_delay:
-        delay = builder.AddNamedSystem("command_delay", CommandDelay(n, period, hold, scenario.arm.command_delay))
+        a = scenario.arm
+        delay = builder.AddNamedSystem("command_delay", CommandDelay(n, period, hold, a.command_delay,
+                                                                     a.late_command_fraction, a.late_command_seed))
         first, last, systems["command_delay"] = delay.get_input_port(), delay.get_output_port(), delay
     if rate:
         if len(rate) not in (1, n):

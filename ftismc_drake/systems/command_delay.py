@@ -34,6 +34,12 @@ class CommandDelay(LeafSystem):
     initial: the torque over the first `samples` periods, before any command (n), N m.
     samples: the delay in periods (>= 1): 1 is the driver's; more, a controller that misses
         its deadline by that many periods (a study of latency, not a driver's behaviour).
+    late_fraction: with `samples` 1, the share of samples (0 <= p < 1) whose command comes too late for its tick:
+        the sample keeps applying what it applied before (the driver's newest command is then
+        the older one), and the late command is never applied (the next sample takes the newest).
+        Drawn per sample k from numpy's default generator seeded with [seed, k], so a sample's
+        draw does not depend on how the run got there.
+    seed: the draws' seed (>= 0).
 
     Input  `commanded`: the controller's torque, held over each sample (n), N m.
     Output `delayed`: the torque applied (n), N m.
@@ -41,7 +47,8 @@ class CommandDelay(LeafSystem):
         sample ended].
     """
 
-    def __init__(self, n: int, period: float, initial: Sequence[float], samples: int = 1):
+    def __init__(self, n: int, period: float, initial: Sequence[float], samples: int = 1,
+                 late_fraction: float = 0.0, seed: int = 0):
         super().__init__()
         start = np.asarray(initial, dtype=float)
         if not (math.isfinite(period) and period > 0.0):
@@ -50,7 +57,12 @@ class CommandDelay(LeafSystem):
             raise ValueError(f"CommandDelay: initial must be {n} finite torques, got {start.tolist()}")
         if isinstance(samples, bool) or int(samples) != samples or samples < 1:
             raise ValueError(f"CommandDelay: samples must be an integer >= 1, got {samples!r}")
+        if not 0.0 <= late_fraction < 1.0 or (late_fraction > 0.0 and samples != 1):
+            raise ValueError(f"CommandDelay: late_fraction must be in [0, 1), with samples 1, got {late_fraction!r}")
+        if isinstance(seed, bool) or int(seed) != seed or seed < 0:
+            raise ValueError(f"CommandDelay: seed must be an integer >= 0, got {seed!r}")
         self.period, self._n, self.samples = float(period), n, int(samples)
+        self.late_fraction, self.seed = float(late_fraction), int(seed)
         self._input = self.DeclareVectorInputPort("commanded", n)
         self._state = self.DeclareDiscreteState(np.concatenate([np.tile(start, self.samples), [0.0]]))
         self.DeclareVectorOutputPort("delayed", n, lambda c, o: o.SetFromVector(c.get_discrete_state(self._state).value()[:n]),
@@ -64,5 +76,14 @@ class CommandDelay(LeafSystem):
         if x[-1] == 0.0:
             discrete_state.get_mutable_vector(self._state).SetFromVector(np.concatenate([x[:-1], [1.0]]))
             return
+        if self.late_fraction > 0.0 and self.is_late(round(context.get_time() / self.period)):
+            # The command for this tick is late: the tick applies what the last one did.
+            discrete_state.get_mutable_vector(self._state).SetFromVector(
+                np.concatenate([x[self._n:-1], x[-1 - self._n:-1], [1.0]]))
+            return
         discrete_state.get_mutable_vector(self._state).SetFromVector(
             np.concatenate([x[self._n:-1], self._input.Eval(context), [1.0]]))
+
+    def is_late(self, k: int) -> bool:
+        """Whether sample k's command comes too late (`late_fraction`)."""
+        return bool(np.random.default_rng([self.seed, k]).random() < self.late_fraction)
