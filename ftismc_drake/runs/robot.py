@@ -741,9 +741,7 @@ def sim_robot(scenario: Scenario, link: LinkConfig | None = None, duration: floa
         reflex = robot.reflex()
         if reflex:
             result.stopped = f"reflex at t = {robot.context.get_time():.3f} s: {reflex}"
-            msg = robot.status(lcmt_panda_status.kReflex)
-            msg.utime = int(time.time() * 1e6)
-            lcm.Publish(link.status_channel, msg.encode())
+            publish(robot.status(lcmt_panda_status.kReflex))
             break
         result.t.append(robot.context.get_time())
         result.q.append(robot.positions())  # x after the loop: the tick does only what the next needs

@@ -77,10 +77,7 @@ class CommandDelay(LeafSystem):
             discrete_state.get_mutable_vector(self._state).SetFromVector(np.concatenate([x[:-1], [1.0]]))
             return
         if self.late_fraction > 0.0 and self.is_late(round(context.get_time() / self.period)):
-            # The command for this tick is late: the tick applies what the last one did.
-            discrete_state.get_mutable_vector(self._state).SetFromVector(
-                np.concatenate([x[self._n:-1], x[-1 - self._n:-1], [1.0]]))
-            return
+            return  # the command for this tick is late: the tick applies what the last one did
         discrete_state.get_mutable_vector(self._state).SetFromVector(
             np.concatenate([x[self._n:-1], self._input.Eval(context), [1.0]]))
 
