@@ -162,6 +162,7 @@ DOMAINS = {
     "control.mode": CHOICE,
     "control.rate_hz": POSITIVE,
     "control.continuous_switching": CHOICE,
+    "control.delay_prediction": ("a whole number of samples >= 0", [-1, 1.5, True]),
     "metrics.settling_band": POSITIVE,
     "metrics.rmse_after": NONNEGATIVE,
     "metrics.log_period": POSITIVE,

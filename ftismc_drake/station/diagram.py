@@ -15,7 +15,8 @@ import numpy as np
 from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder, InputPort, OutputPort, System
-from pydrake.systems.primitives import Adder, FirstOrderLowPassFilter, Gain, LogVectorOutput, Multiplexer, VectorLogSink
+from pydrake.systems.primitives import (Adder, FirstOrderLowPassFilter, Gain, LogVectorOutput, MatrixGain, Multiplexer,
+                                        VectorLogSink)
 
 from ftismc_drake.arms.plant import JointLimits, make_model_plant, model_limits
 from ftismc_drake.arms.urdf import ArmLoadReport
@@ -54,6 +55,7 @@ from ftismc_drake.systems.controllers import (
     make_controller,
 )
 from ftismc_drake.systems.controllers.base import Execution
+from ftismc_drake.systems.delay_predictor import DelayPredictor, reference_shift
 from ftismc_drake.systems.monitor import MonitorLimits, RunMonitor
 from ftismc_drake.systems.sensing.external_torque import ExternalTorqueToForce
 from ftismc_drake.systems.sensing.faults import FaultGuard, SensorFault
@@ -382,15 +384,42 @@ def wire_controller_side(builder: DiagramBuilder, scenario: Scenario, side: Cont
     fills `side.force_port` (the force read, before any stabilizer) and `side.systems`."""
     ctrl, traj, admittance = side.controller, side.trajectory, side.admittance
     builder.Connect(traj.get_output_port(), admittance.GetInputPort("desired"))
-    builder.Connect(admittance.GetOutputPort("reference"), ctrl.GetInputPort("reference"))
-    builder.Connect(station.output(STATE), ctrl.GetInputPort("plant_state"))
+    if not scenario.control.delay_prediction:
+        builder.Connect(admittance.GetOutputPort("reference"), ctrl.GetInputPort("reference"))
+        builder.Connect(station.output(STATE), ctrl.GetInputPort("plant_state"))
     station.connect_command(builder, ctrl.GetOutputPort("generalized_force"))
     side.force_port, side.systems = add_sensing(builder, scenario, station, side.model_plant, side.spec.task)
+    if scenario.control.delay_prediction:
+        add_delay_prediction(builder, scenario, side, station, admittance.GetOutputPort("reference"))
     stabilized, stabilizer = add_stabilizer(builder, scenario, side.force_port, admittance, station,
                                             side.model_plant, side.spec.task, ctrl.GetOutputPort("generalized_force"))
     side.systems.update(stabilizer)
     builder.Connect(stabilized, admittance.GetInputPort("force"))
     return side
+
+
+def add_delay_prediction(builder: DiagramBuilder, scenario: Scenario, side: ControllerSide,
+                         station: StationPorts, reference: OutputPort) -> None:
+    """control.delay_prediction N: the laws read the state N samples on (`DelayPredictor`, from
+    the controller's model, its torque commands and the station's external-torque estimate
+    where it has one) and the reference advanced N h (`reference_shift`, a C++ MatrixGain)."""
+    ctrl, plant, n_pred = side.controller, side.model_plant, scenario.control.delay_prediction
+    period = 1.0 / scenario.control.rate_hz
+    n = plant.num_velocities()
+    rate = scenario.arm.torque_rate_limit
+    predictor = builder.AddNamedSystem("delay_predictor", DelayPredictor(
+        plant, period, n_pred, model_hold_torque(scenario, plant),
+        np.broadcast_to(np.asarray(rate, dtype=float), (n,)) if rate else None,
+        external=station.has_output(TORQUE_EXTERNAL)))
+    builder.Connect(station.output(STATE), predictor.GetInputPort("plant_state"))
+    builder.Connect(ctrl.GetOutputPort("generalized_force"), predictor.GetInputPort("commanded"))
+    if station.has_output(TORQUE_EXTERNAL):
+        builder.Connect(station.output(TORQUE_EXTERNAL), predictor.GetInputPort("torque_external"))
+    builder.Connect(predictor.GetOutputPort("state_predicted"), ctrl.GetInputPort("plant_state"))
+    shift = builder.AddNamedSystem("reference_shift", MatrixGain(reference_shift(scenario.task_dim, n_pred * period)))
+    builder.Connect(reference, shift.get_input_port())
+    builder.Connect(shift.get_output_port(), ctrl.GetInputPort("reference"))
+    side.systems.update(delay_predictor=predictor, reference_shift=shift)
 
 
 def add_controller_side(builder: DiagramBuilder, scenario: Scenario, controller: Controller,
@@ -460,11 +489,16 @@ def anti_windup_rate(scenario: Scenario, model_plant: MultibodyPlant) -> dict:
     if not (scenario.control.anti_windup and rate and scenario.control.mode == "discrete"):
         return {}
     n = model_plant.num_velocities()
+    return {"anti_windup_rate": tuple(float(v) for v in np.broadcast_to(np.asarray(rate, dtype=float), (n,))),
+            "anti_windup_start": tuple(float(v) for v in model_hold_torque(scenario, model_plant))}
+
+
+def model_hold_torque(scenario: Scenario, model_plant: MultibodyPlant) -> np.ndarray:
+    """The torque the controller's model says holds the arm still at q0 (its gravity torque): the
+    robot's torque before the first command, as the controller's copies of the link see it."""
     context = model_plant.CreateDefaultContext()
     model_plant.SetPositions(context, np.asarray(scenario.arm.q0, dtype=float))
-    hold = -model_plant.CalcGravityGeneralizedForces(context)
-    return {"anti_windup_rate": tuple(float(v) for v in np.broadcast_to(np.asarray(rate, dtype=float), (n,))),
-            "anti_windup_start": tuple(float(v) for v in hold)}
+    return -model_plant.CalcGravityGeneralizedForces(context)
 
 
 def make_scenario_controller(controller: Controller, spec: ControllerSpec) -> Diagram:

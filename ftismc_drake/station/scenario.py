@@ -480,6 +480,12 @@ class ControlConfig:
         can give (back-calculation, stabilizers/anti_windup.py; docs/stability.md), with the
         joint torque limits the run is held to. false (the paper): z integrates as if every
         commanded torque were applied, and winds up while the actuators clip.
+    delay_prediction: samples of command delay the controller predicts across (0: none). With
+        N > 0 the laws read the state the arm is predicted to reach N samples on, from the
+        controller's model and the commands in flight (through arm.torque_rate_limit), and the
+        reference advanced as far (systems/delay_predictor.py): 1 undoes drake-franka-driver's
+        one-sample delay (arm.command_delay 1; `ftismc serve` on a robot). Needs mode
+        "discrete".
     """
 
     mode: str = "discrete"
@@ -487,6 +493,7 @@ class ControlConfig:
     continuous_switching: str = "saturation"
     capture_s0: bool = True
     anti_windup: bool = False
+    delay_prediction: int = 0
 
     def switching_kind(self, configured: str) -> str:
         """The switching function actually simulated for a configured gains.switching.kind."""
@@ -657,6 +664,11 @@ class Scenario:
             raise ConfigError("arm.late_command_seed", f"must be an integer >= 0, got {a.late_command_seed!r}")
         if a.command_delay and self.control.mode != "discrete":
             raise ConfigError("arm.command_delay", "needs control.mode: discrete (the delay is one controller sample)")
+        p = self.control.delay_prediction
+        if isinstance(p, bool) or not isinstance(p, int) or p < 0:
+            raise ConfigError("control.delay_prediction", f"must be a whole number of samples >= 0, got {p!r}")
+        if p and self.control.mode != "discrete":
+            raise ConfigError("control.delay_prediction", "needs control.mode: discrete (it predicts over controller samples)")
         m = self.mismatch
         for name in ("mass_error_percent", "length_error_percent"):
             require_finite(f"mismatch.{name}", getattr(m, name))
