@@ -35,7 +35,7 @@ from ftismc_drake.station.scenario import load_scenario
 ROOT = Path(__file__).resolve().parents[1]
 URL = "udpm://239.255.76.67:7667?ttl=0"
 ROBOT = "sensing: {force: robot_estimate}"
-LINK = "arm: {command_delay: %d}"  # sim-robot's and serve's default is 1 (ftismc_drake/cli/common.py)
+LINK = "{arm: {command_delay: %d}, control: {delay_prediction: %d}}"  # the robot commands' delay default is 1 (cli/common.py)
 
 
 def percentiles(values_s: np.ndarray) -> dict:
@@ -44,7 +44,7 @@ def percentiles(values_s: np.ndarray) -> dict:
 
 
 def two_process_run(scenario: str, controller: str, duration: float, out: Path, timeout: float,
-                    lockstep: bool = False, delay: int = 1, pin: bool = False) -> dict:
+                    lockstep: bool = False, delay: int = 1, pin: bool = False, prediction: int = 0) -> dict:
     py = sys.executable
     # --pin: each process on a core of its own at a real-time priority (SCHED_FIFO), as
     # libfranka's control thread runs (its RealtimeConfig::kEnforce); root only.
@@ -55,10 +55,10 @@ def two_process_run(scenario: str, controller: str, duration: float, out: Path, 
 set -e
 ip link set lo up
 ip route add 224.0.0.0/4 dev lo
-{sim_cpu}{py} -m ftismc_drake.cli sim-robot --scenario '{scenario}' --set '{LINK % delay}' --lcm-url '{URL}' --duration {duration} \
+{sim_cpu}{py} -m ftismc_drake.cli sim-robot --scenario '{scenario}' --set '{LINK % (delay, prediction)}' --lcm-url '{URL}' --duration {duration} \
     --first-timeout 120 --timeout {timeout} {'--lockstep' if lockstep else ''} > {out}/sim.out 2> {out}/sim.err &
 sim=$!
-{serve_cpu}{py} -m ftismc_drake.cli serve --controller {controller} --scenario '{scenario}' --set '{LINK % delay}' --lcm-url '{URL}' \
+{serve_cpu}{py} -m ftismc_drake.cli serve --controller {controller} --scenario '{scenario}' --set '{LINK % (delay, prediction)}' --lcm-url '{URL}' \
     --duration {duration} --first-timeout 120 --timeout {timeout} --command-timeout {timeout} {spin} --out {out}/serve > {out}/serve.out 2> {out}/serve.err \
     || echo "serve exit $?" >> {out}/rc
 wait $sim || echo "sim-robot exit $?" >> {out}/rc
@@ -106,6 +106,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--command-delay", type=int, default=1, choices=(0, 1),
                         help="arm.command_delay of both runs: 1 (default, drake-franka-driver's: a command acts from "
                              "the tick after its status) or 0 (the ideal link: sim-robot waits up to 1 ms for it)")
+    parser.add_argument("--delay-prediction", type=int, default=0, choices=(0, 1),
+                        help="control.delay_prediction of serve and of the in-process runs: 1, the controller predicts "
+                             "its state across the driver's delay (systems/delay_predictor.py); 0 (default), it does not")
     parser.add_argument("--pin", action="store_true",
                         help="sim-robot on CPU 0 and serve on CPU 1, both SCHED_FIFO priority 80 (root), serve --spin")
     parser.add_argument("--out", default="results/robot_latency")
@@ -114,12 +117,13 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     load_before = os.getloadavg()
     two = two_process_run(args.scenario, args.controller, args.duration, out, args.timeout, args.lockstep,
-                          args.command_delay, args.pin)
+                          args.command_delay, args.pin, args.delay_prediction)
     load_between = os.getloadavg()
     rmse_in, in_cpu, status = {}, {}, {}
     # The in-process run of the same scenario, and of the other delay (what the link's model costs).
     for delay in (args.command_delay, 1 - args.command_delay):
-        scenario = load_scenario(args.scenario, [ROBOT, LINK % delay], duration=args.duration)
+        scenario = load_scenario(args.scenario, [ROBOT, LINK % (delay, min(delay, args.delay_prediction))],
+                                 duration=args.duration)
         cpu = time.process_time()
         ref = simulate(scenario, args.controller)
         in_cpu[delay] = time.process_time() - cpu
@@ -132,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     report = {
         "command": "python scripts/robot_latency.py " + " ".join(argv if argv is not None else sys.argv[1:]),
         "scenario": args.scenario, "controller": args.controller, "duration_s": args.duration,
-        "lockstep": args.lockstep, "command_delay": args.command_delay, "pin": args.pin,
+        "lockstep": args.lockstep, "command_delay": args.command_delay, "pin": args.pin, "delay_prediction": args.delay_prediction,
         "load_average_before": load_before, "load_average_after_two_process": load_between,
         "load_average_end": os.getloadavg(), "cpus": os.cpu_count(),
         **two,

@@ -2,7 +2,7 @@
 change), against the simulated robot in the same process over memq://.
 
     python scripts/serve_cpu.py OLD_TREE NEW_TREE [--controller ftismc_bsp] [--duration 2]
-                                [--pairs 2] [--out serve_cpu.json]
+                                [--pairs 2] [--set-old YAML] [--set-new YAML] [--out serve_cpu.json]
 
 e.g. OLD_TREE from `git archive main ftismc_drake | tar -x -C /tmp/before`. Each pair runs, in
 fresh subprocesses with `PYTHONPATH` on one tree, old then new: each tree's own `runs.robot.serve`
@@ -32,8 +32,8 @@ from pydrake.lcm import DrakeLcm
 from ftismc_drake.runs.robot import LinkConfig, Server, SimRobot, serve
 from ftismc_drake.station.scenario import load_scenario
 
-controller, duration = sys.argv[1], float(sys.argv[2])
-s = load_scenario("panda.yaml", ["sensing: {force: robot_estimate}"], duration=duration)
+controller, duration, extra = sys.argv[1], float(sys.argv[2]), sys.argv[3:]
+s = load_scenario("panda.yaml", ["sensing: {force: robot_estimate}", *extra], duration=duration)
 lcm = DrakeLcm("memq://")
 robot = SimRobot(s)
 robot_cpu = [0.0]
@@ -88,8 +88,8 @@ print(json.dumps({"cycles": int(result.t.size), "stopped": result.stopped, "cpu_
 """
 
 
-def run(tree: str, controller: str, duration: float) -> dict:
-    return run_in_tree(tree, RUN, controller, duration)
+def run(tree: str, controller: str, duration: float, overrides: list[str]) -> dict:
+    return run_in_tree(tree, RUN, controller, duration, *overrides)
 
 
 def main() -> int:
@@ -99,12 +99,16 @@ def main() -> int:
     parser.add_argument("--controller", default="ftismc_bsp")
     parser.add_argument("--duration", type=float, default=2.0, help="robot time per run, s")
     parser.add_argument("--pairs", type=int, default=2)
+    parser.add_argument("--set-old", action="append", default=[], metavar="YAML",
+                        help="scenario override for the old tree's runs (repeatable), e.g. the same tree twice, "
+                             "one with an option on")
+    parser.add_argument("--set-new", action="append", default=[], metavar="YAML", help="the same, for the new tree's")
     parser.add_argument("--out", default=None, help="write every run's figures here (JSON)")
     args = parser.parse_args()
     results: dict[str, list] = {"old": [], "new": []}
     for k in range(args.pairs):
-        for label, tree in (("old", args.old), ("new", args.new)):
-            results[label].append(run(tree, args.controller, args.duration))
+        for label, tree, overrides in (("old", args.old, args.set_old), ("new", args.new, args.set_new)):
+            results[label].append(run(tree, args.controller, args.duration, overrides))
             print(f"pair {k + 1}/{args.pairs}: {label} done", file=sys.stderr, flush=True)
     print(f"serve CPU per cycle, {args.controller}, panda.yaml robot_estimate, {args.duration:g} s per run "
           f"(load average {os.getloadavg()[0]:.2f}):")

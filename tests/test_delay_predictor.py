@@ -187,3 +187,26 @@ def test_default_adds_no_predictor_and_the_option_wires_one():
 def test_prediction_needs_discrete_mode():
     with pytest.raises(ConfigError, match=r"control.delay_prediction.*needs control.mode: discrete"):
         load_scenario(PANDA, ["{control: {mode: continuous, delay_prediction: 1}, arm: {torque_rate_limit: []}}"]).validate()
+
+
+@pytest.mark.parametrize("lockstep", [True, False])
+def test_serve_with_the_prediction_equals_the_in_process_run(lockstep):
+    """serve's `Server` (the hardware station's ports from the status) answering sim-robot paced
+    as the driver over memq://: with delay_prediction 1 the loop is the in-process run with the
+    delay and the prediction, bit for bit, and not the run without the prediction."""
+    from pydrake.lcm import DrakeLcm
+
+    from ftismc_drake.runs.robot import LinkConfig, Server, sim_robot
+    from ftismc_drake.runs.simulate import simulate
+
+    s = _panda(1, duration=0.03)
+    lcm = DrakeLcm("memq://")
+    server = Server(s, "ftismc_bsp")
+    lcm.Subscribe("PANDA_STATUS", lambda data: lcm.Publish("PANDA_COMMAND", server.answer(data)[2]))
+    result = sim_robot(s, LinkConfig("memq://", first_timeout=5.0, timeout=1.0), lcm=lcm, lockstep=lockstep)
+    assert result.stopped is None and (result.steps, result.commanded, result.late_commands) == (30, 29, 0)
+    reference = simulate(s, "ftismc_bsp").logs
+    k = np.searchsorted(reference["t"], np.array(result.t) - 1e-9)
+    np.testing.assert_array_equal(np.array(result.q).T, reference["q"][:, k])
+    unpredicted = simulate(_panda(0, duration=0.03), "ftismc_bsp").logs["q"][:, k]
+    assert np.abs(np.array(result.q).T - unpredicted).max() > 1e-7
