@@ -599,7 +599,10 @@ def build_diagram(
         sources["x_goal"] = station.output(HUMAN_GOAL)
     if has_torque_limit(limits) or "torque_rate_limiter" in station.systems:  # the controller's torque, before any limit
         sources["tau_cmd"] = ctrl.GetOutputPort("generalized_force")
-    if ctrl.HasOutputPort("model_terms"):  # scoring only: collect_logs leaves it out of the RunLog
+    # Scoring only (collect_logs leaves it out of the RunLog). Not with delay_prediction: the
+    # model would be at the predicted state, and Psi's terms must be at the logged one (scoring
+    # then evaluates the model at the logged q, v).
+    if ctrl.HasOutputPort("model_terms") and not scenario.control.delay_prediction:
         sources[MODEL_TERMS] = ctrl.GetOutputPort("model_terms")
     if ctrl.HasOutputPort("sliding_variable"):
         sources["sigma"] = ctrl.GetOutputPort("sliding_variable")

@@ -88,6 +88,7 @@ class DelayPredictor(LeafSystem):
             self._step = rate * period
         self.period, self.samples, self._n, self._nq = float(period), int(samples), n, nq
         self._plant = plant
+        self._qdot_is_v = plant.IsVelocityEqualToQDot()  # revolute arms: skip the map per step
         self._model = plant.CreateDefaultContext()
         self._actuation = plant.get_actuation_input_port().FixValue(self._model, np.zeros(n))
         self._applied = plant.get_applied_generalized_force_input_port().FixValue(self._model, np.zeros(n))
@@ -125,7 +126,8 @@ class DelayPredictor(LeafSystem):
             plant.SetPositionsAndVelocities(model, x)
             vdot = plant.EvalTimeDerivatives(model).get_generalized_velocity().CopyToVector()
             v = x[nq:] + h * vdot
-            x = np.concatenate([x[:nq] + h * plant.MapVelocityToQDot(model, v), v])  # semi-implicit Euler
+            qdot = v if self._qdot_is_v else plant.MapVelocityToQDot(model, v)
+            x = np.concatenate([x[:nq] + h * qdot, v])  # semi-implicit Euler
         return x
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
