@@ -11,7 +11,7 @@ from pydrake.systems.primitives import Sine, ZeroOrderHold
 from ftismc_drake.runs.robot import LinkConfig, Server, sim_robot
 from ftismc_drake.runs.simulate import simulate
 from ftismc_drake.station.scenario import load_scenario
-from ftismc_drake.systems.command_delay import CommandDelay
+from ftismc_drake.systems.command_delay import CommandDelay, ReplayedCommandDelay
 from ftismc_drake.util.validation import ConfigError
 
 H = 1e-3
@@ -20,17 +20,21 @@ H = 1e-3
 def _held_then_delayed(initial, samples=1, late_fraction=0.0, seed=0):
     """A sine through a zero-order hold at H (as a controller's output), then the delay; both
     outputs sampled at the middle of each period (t = (k + 1/2) H)."""
+    return _held_then(CommandDelay(2, H, initial, samples, late_fraction, seed))
+
+
+def _held_then(delay_system, ticks=6):
     builder = DiagramBuilder()
     source = builder.AddSystem(Sine(np.array([1.0, 2.0]), np.array([50.0, 30.0]), np.array([0.3, 1.1])))
     hold = builder.AddSystem(ZeroOrderHold(H, 2))
-    delay = builder.AddSystem(CommandDelay(2, H, initial, samples, late_fraction, seed))
+    delay = builder.AddSystem(delay_system)
     builder.Connect(source.get_output_port(0), hold.get_input_port())
     builder.Connect(hold.get_output_port(), delay.get_input_port())
     diagram = builder.Build()
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
     held, delayed = [], []
-    for k in range(6):
+    for k in range(ticks):
         simulator.AdvanceTo((k + 0.5) * H)
         held.append(hold.get_output_port().Eval(hold.GetMyContextFromRoot(context)).copy())
         delayed.append(delay.get_output_port().Eval(delay.GetMyContextFromRoot(context)).copy())
@@ -65,6 +69,63 @@ def test_command_delay_of_three_samples_holds_initial_three_periods_then_shifts(
     held, delayed = _held_then_delayed([7.0, -3.0], samples=3)
     np.testing.assert_array_equal(delayed[:3], [[7.0, -3.0]] * 3)
     np.testing.assert_array_equal(delayed[3:], held[:-3])
+
+
+def test_replayed_delay_applies_the_newest_answer_that_has_arrived():
+    """Ages (ms) 0.5, 1.5, 0.2, never, 2.5, NaN: tick k applies the newest c_j (j <= k-1) whose
+    answer waited at most k - j ticks (floor(a_j / h) + 1), else what it applied before.
+    By hand: tick 0 initial; 1: c0; 2: c1 not yet (2 ticks), keep c0; 3: c2 (c1 is never applied,
+    c2 is newer); 4: c3 never comes, keep c2; 5: c4 not yet (3 ticks), keep c2; 6: c5 (NaN: in
+    time); 7: c6 (beyond the ages: in time); 8: c7."""
+    ages = [0.5e-3, 1.5e-3, 0.2e-3, np.inf, 2.5e-3, np.nan]
+    held, delayed = _held_then(ReplayedCommandDelay(2, H, [7.0, -3.0], ages), ticks=9)
+    c = held  # the hold outputs c_k over period k
+    expected = [np.array([7.0, -3.0]), c[0], c[0], c[2], c[2], c[2], c[5], c[6], c[7]]
+    np.testing.assert_array_equal(delayed, np.array(expected))
+
+
+def test_replayed_delay_with_every_answer_in_time_is_the_one_sample_delay():
+    _, one = _held_then_delayed([7.0, -3.0])
+    _, replayed = _held_then(ReplayedCommandDelay(2, H, [7.0, -3.0], [0.9e-3] * 3 + [np.nan]))
+    np.testing.assert_array_equal(replayed, one)
+
+
+def test_replayed_delay_never_applies_a_command_older_than_its_window():
+    # c0 answers after 3 ticks, c1 and c2 never: with a window of 2 samples tick 3 no longer
+    # holds c0 (j = 0 < 3 - 2) and keeps the initial torque; with 4 it applies c0 at tick 3.
+    ages = [2.5e-3, np.inf, np.inf, np.inf, np.inf]
+    held, short = _held_then(ReplayedCommandDelay(2, H, [7.0, -3.0], ages, window=2), ticks=5)
+    _, long = _held_then(ReplayedCommandDelay(2, H, [7.0, -3.0], ages, window=4), ticks=5)
+    np.testing.assert_array_equal(short, [[7.0, -3.0]] * 5)
+    np.testing.assert_array_equal(long[3:], [held[0], held[0]])
+
+
+def test_replayed_ages_come_from_serve_npz_per_sample(tmp_path):
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("command_ages", "scripts/command_ages.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    # two idle cycles at t = 0 (the last is the run's first sample), sample 2 never answered
+    ages = module.sample_ages(np.array([0.0, 0.0, 0.001, 0.003]), np.array([9.0, 0.1, 0.2, 0.3]) * 1e-3, H)
+    np.testing.assert_array_equal(ages, np.array([0.1e-3, 0.2e-3, np.inf, 0.3e-3]))
+
+
+def test_scenario_command_ages_needs_the_driver_delay_and_a_file(tmp_path):
+    path = tmp_path / "ages.txt"
+    path.write_text("0.0005\ninf\n")
+    with pytest.raises(ConfigError, match=r"^arm.command_ages: needs arm.command_delay: 1"):
+        panda(0.1, 0, [f"arm: {{command_ages: {path}}}"]).validate()
+    with pytest.raises(ConfigError, match=r"^arm.command_ages: no file /no/such.npy$"):
+        panda(0.1, 1, ["arm: {command_ages: /no/such.npy}"]).validate()
+    logs = simulate(panda(0.005, 1, [f"arm: {{command_ages: {path}}}"]), "ctc").logs
+    tau, cmd = logs["tau"], logs["tau_cmd"]
+    # The log holds period k's torque at t_k+1 and c_k at t_k+1. c_1 never comes: period 1
+    # applies c_0, period 2 still c_0, period 3 c_2.
+    np.testing.assert_array_equal(tau[:, 2], cmd[:, 1])
+    np.testing.assert_array_equal(tau[:, 3], cmd[:, 1])
+    np.testing.assert_array_equal(tau[:, 4], cmd[:, 3])
+    with pytest.raises(ConfigError, match=r"^arm.command_ages: sim-robot's late answers are the link's own"):
+        sim_robot(panda(0.01, 1, [f"arm: {{command_ages: {path}}}"]), LinkConfig("memq://"))
 
 
 @pytest.mark.parametrize("args, message", [

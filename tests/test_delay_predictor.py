@@ -93,7 +93,7 @@ def _held_commands_into_predictor(plant, samples, rate_limit=None):
     for k in range(7):
         simulator.AdvanceTo(k * H)
         held.append(hold.get_output_port().Eval(hold.GetMyContextFromRoot(root)).copy())
-        flights.append(predictor._in_flight(predictor.GetMyContextFromRoot(root)))
+        flights.append(tuple(np.array(a) for a in predictor._in_flight(predictor.GetMyContextFromRoot(root))))  # copies: views of the state
     return np.array(held), flights
 
 

@@ -39,6 +39,7 @@ DOMAINS = {
     "arm.command_delay": ("a whole number of samples >= 0", [-1, 1.5, True]),
     "arm.late_command_fraction": ("0 <= x < 1, with command_delay 1", [-0.1, 1.0, NAN, 0.1]),
     "arm.late_command_seed": ("an integer >= 0", [-1, 1.5, True]),
+    "arm.command_ages": ("an existing file, with command_delay 1", ["/no/such/ages.npy"]),
     "mismatch.mass_error_percent": ("x > -100", [-100.0, NAN, INF]),
     "mismatch.length_error_percent": ("x > -100", [-100.0, NAN, INF]),
     "mismatch.payload_kg": NONNEGATIVE,

@@ -466,6 +466,8 @@ class SimRobot:
                               f"got {scenario.arm.command_delay}: a longer delay is a study in process (`ftismc run`)")
         if scenario.arm.late_command_fraction:
             raise ConfigError("arm.late_command_fraction", "sim-robot's late answers are the link's own: set it 0")
+        if scenario.arm.command_ages:
+            raise ConfigError("arm.command_ages", "sim-robot's late answers are the link's own: leave it empty")
         self.scenario = scenario
         self.period = 1.0 / scenario.control.rate_hz
         self.exchange = exchange

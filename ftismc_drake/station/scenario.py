@@ -69,6 +69,11 @@ class ArmConfig:
         tick before applied (what `ftismc sim-robot` counts "with an older command"); drawn per
         sample with late_command_seed (systems/command_delay.py). 0: every answer in time.
     late_command_seed: the seed of those draws (integer >= 0).
+    command_ages: with command_delay 1, in process only: a file (.npy, or text with one number
+        per line) of the seconds from each sample's status to its command, as `ftismc serve
+        --out` records them (`scripts/command_ages.py` takes them from serve.npz): the run
+        replays that link's lateness, each tick applying the newest answer that has arrived
+        (systems/command_delay.py `ReplayedCommandDelay`). Empty: every answer in time.
     """
 
     model: str = "two_link.sdf"
@@ -84,6 +89,7 @@ class ArmConfig:
     command_delay: int = 0
     late_command_fraction: float = 0.0
     late_command_seed: int = 0
+    command_ages: str = ""
 
 
 @dataclass
@@ -664,6 +670,11 @@ class Scenario:
             raise ConfigError("arm.late_command_seed", f"must be an integer >= 0, got {a.late_command_seed!r}")
         if a.command_delay and self.control.mode != "discrete":
             raise ConfigError("arm.command_delay", "needs control.mode: discrete (the delay is one controller sample)")
+        if a.command_ages:
+            if a.command_delay != 1 or a.late_command_fraction:
+                raise ConfigError("arm.command_ages", "needs arm.command_delay: 1 and no late_command_fraction (it replays the driver's link)")
+            if not Path(a.command_ages).is_file():
+                raise ConfigError("arm.command_ages", f"no file {a.command_ages}")
         p = self.control.delay_prediction
         if isinstance(p, bool) or not isinstance(p, int) or p < 0:
             raise ConfigError("control.delay_prediction", f"must be a whole number of samples >= 0, got {p!r}")

@@ -50,7 +50,7 @@ from ftismc_drake.arms.plant import (
 )
 from ftismc_drake.arms.urdf import ArmLoadReport, ModelError
 from ftismc_drake.station.scenario import SCENARIOS_DIR, Scenario
-from ftismc_drake.systems.command_delay import CommandDelay
+from ftismc_drake.systems.command_delay import CommandDelay, ReplayedCommandDelay
 from ftismc_drake.systems.contact import ContactForceReader
 from ftismc_drake.systems.disturbance import LumpedDisturbance
 from ftismc_drake.systems.human_force import HumanForce
@@ -269,6 +269,18 @@ def scenario_momentum_observer(scenario: Scenario, plant: MultibodyPlant, task: 
     return MomentumObserver(plant, task, o.gain, period=1.0 / o.rate_hz if o.rate_hz > 0 else 0.0, **options)
 
 
+def read_command_ages(path: str) -> np.ndarray:
+    """arm.command_ages: seconds per sample, from a .npy file or text with one number per line."""
+    try:
+        ages = np.load(path) if path.endswith(".npy") else np.loadtxt(path, ndmin=1)
+    except (OSError, ValueError) as err:
+        raise ConfigError("arm.command_ages", f"cannot read {path}: {err}") from err
+    ages = np.asarray(ages, dtype=float)
+    if ages.ndim != 1 or np.any(ages[~np.isnan(ages)] < 0.0):
+        raise ConfigError("arm.command_ages", f"{path} must hold one list of seconds >= 0 (NaN: in time, inf: never)")
+    return ages
+
+
 def add_actuation(builder: DiagramBuilder, scenario: Scenario, plant: MultibodyPlant,
                   limits: JointLimits) -> tuple[InputPort, dict]:
     """The chain from the commanded torque to the arm's actuation input, as the robot applies
@@ -296,8 +308,9 @@ def add_actuation(builder: DiagramBuilder, scenario: Scenario, plant: MultibodyP
         hold = -plant.CalcGravityGeneralizedForces(context)
     if scenario.arm.command_delay:
         a = scenario.arm
-        delay = builder.AddNamedSystem("command_delay", CommandDelay(n, period, hold, a.command_delay,
-                                                                     a.late_command_fraction, a.late_command_seed))
+        delay = builder.AddNamedSystem("command_delay", ReplayedCommandDelay(n, period, hold, read_command_ages(a.command_ages))
+                                       if a.command_ages else CommandDelay(n, period, hold, a.command_delay,
+                                                                           a.late_command_fraction, a.late_command_seed))
         first, last, systems["command_delay"] = delay.get_input_port(), delay.get_output_port(), delay
     if rate:
         if len(rate) not in (1, n):

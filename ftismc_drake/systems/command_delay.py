@@ -84,3 +84,70 @@ class CommandDelay(LeafSystem):
     def is_late(self, k: int) -> bool:
         """Whether sample k's command comes too late (`late_fraction`)."""
         return bool(np.random.default_rng([self.seed, k]).random() < self.late_fraction)
+
+
+class ReplayedCommandDelay(LeafSystem):
+    """The driver's link with each answer's lateness replayed: tick k applies the newest command
+    c_j (k - window <= j <= k - 1) whose answer came back within (k - j) periods of its status
+    (age a_j < (k - j) h), as drake-franka-driver applies the newest command it has received;
+    with none, what tick k-1 applied. Ages in time (a_j < h) give `CommandDelay`'s one sample.
+
+    `ages` are the seconds from status j to its command, per controller sample j (as `ftismc
+    serve --out` records them: serve.npz's `age`); a sample beyond them, or NaN, is answered in
+    time, and inf is never answered (a status serve dropped). A command older than `window`
+    samples is never applied (the driver's expiry is 100 ms; the window is the state's size).
+
+    n, period, initial: as `CommandDelay`'s (samples 1).
+    ages: seconds per sample (>= 0, NaN or inf).  window: the commands kept, samples (>= 1).
+
+    Input  `commanded`: the controller's torque, held over each sample (n), N m.
+    Output `delayed`: the torque applied (n), N m.
+    State: [c_(k-window) ... c_(k-1) (window n); the torque applied (n); the sample index of
+        that command, -1 for `initial`; 1 once a sample ended].
+    """
+
+    def __init__(self, n: int, period: float, initial: Sequence[float], ages: Sequence[float], window: int = 32):
+        super().__init__()
+        start = np.asarray(initial, dtype=float)
+        age = np.asarray(ages, dtype=float)
+        if not (math.isfinite(period) and period > 0.0):
+            raise ValueError(f"ReplayedCommandDelay: period must be > 0 s, got {period}")
+        if start.shape != (n,) or not np.all(np.isfinite(start)):
+            raise ValueError(f"ReplayedCommandDelay: initial must be {n} finite torques, got {start.tolist()}")
+        if age.ndim != 1 or np.any(age[~np.isnan(age)] < 0.0):
+            raise ValueError("ReplayedCommandDelay: ages must be one list of seconds >= 0 (NaN: in time, inf: never)")
+        if isinstance(window, bool) or int(window) != window or window < 1:
+            raise ValueError(f"ReplayedCommandDelay: window must be an integer >= 1, got {window!r}")
+        self.period, self._n, self.window = float(period), n, int(window)
+        # Samples to wait per status: the answer to j is there at tick k when a_j < (k - j) h.
+        self._wait = np.where(np.isnan(age), 1, np.floor(np.where(np.isinf(age), 0.0, age) / self.period) + 1)
+        self._wait[np.isinf(age)] = np.inf
+        self._input = self.DeclareVectorInputPort("commanded", n)
+        self._state = self.DeclareDiscreteState(np.concatenate([np.zeros(self.window * n), start, [-1.0, 0.0]]))
+        self.DeclareVectorOutputPort("delayed", n, self._output, {self.discrete_state_ticket(self._state)})
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+
+    def _output(self, context: Context, output) -> None:
+        w, n = self.window, self._n
+        output.SetFromVector(context.get_discrete_state(self._state).value()[w * n:(w + 1) * n])
+
+    def wait(self, j: int) -> float:
+        """The ticks status j's answer takes to arrive (1: in time), inf if never."""
+        return float(self._wait[j]) if j < self._wait.size else 1.0
+
+    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        w, n = self.window, self._n
+        x = context.get_discrete_state(self._state).value()
+        if x[-1] == 0.0:  # the start: `initial` over the first period, as CommandDelay
+            discrete_state.get_mutable_vector(self._state).SetFromVector(np.concatenate([x[:-1], [1.0]]))
+            return
+        k = round(context.get_time() / self.period)
+        buffer = np.concatenate([x[n:w * n], self._input.Eval(context)])  # c_(k-w) ... c_(k-1)
+        applied, index = x[w * n:(w + 1) * n], x[(w + 1) * n]
+        for j in range(k - 1, max(k - w, 0) - 1, -1):  # newest first
+            if j <= index:
+                break  # nothing newer than what is applied has arrived
+            if self.wait(j) <= k - j:
+                applied, index = buffer[(j - k + w) * n:(j - k + w + 1) * n], float(j)
+                break
+        discrete_state.get_mutable_vector(self._state).SetFromVector(np.concatenate([buffer, applied, [index, 1.0]]))

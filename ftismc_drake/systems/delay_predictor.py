@@ -105,9 +105,11 @@ class DelayPredictor(LeafSystem):
         """(the commands applied over the next N samples, oldest first (N, n); a_(k-1))."""
         n = self._n
         x = context.get_discrete_state(self._state).value()
-        newest = self._command.Eval(context) if x[-1] != 0.0 else x[-1 - n:-1]
-        queue = x[: (self.samples - 1) * n].reshape(self.samples - 1, n)
-        return np.vstack([queue, newest]), x[-1 - n:-1].copy()
+        applied = x[-1 - n:-1]
+        newest = self._command.Eval(context) if x[-1] != 0.0 else applied
+        if self.samples == 1:
+            return newest[np.newaxis], applied
+        return np.vstack([x[: (self.samples - 1) * n].reshape(self.samples - 1, n), newest]), applied
 
     def _output(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(self.predict(self._state_in.Eval(context), *self._in_flight(context),
@@ -119,13 +121,12 @@ class DelayPredictor(LeafSystem):
         turn through the rate limit from `applied` (the class docstring's step)."""
         plant, model, h, nq = self._plant, self._model, self.period, self._nq
         self._applied.GetMutableData().get_mutable_value().SetFromVector(np.zeros(self._n) if torque_external is None else torque_external)
-        x, a = np.array(state, dtype=float), np.array(applied, dtype=float)
+        x, a = state, applied
         for c in commands:
             a = c if self._step is None else limit_rate(c, a, self._step)
             self._actuation.GetMutableData().get_mutable_value().SetFromVector(a)
             plant.SetPositionsAndVelocities(model, x)
-            vdot = plant.EvalTimeDerivatives(model).get_generalized_velocity().CopyToVector()
-            v = x[nq:] + h * vdot
+            v = x[nq:] + h * plant.EvalTimeDerivatives(model).CopyToVector()[nq:]
             qdot = v if self._qdot_is_v else plant.MapVelocityToQDot(model, v)
             x = np.concatenate([x[:nq] + h * qdot, v])  # semi-implicit Euler
         return x
