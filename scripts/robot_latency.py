@@ -56,7 +56,7 @@ set -e
 ip link set lo up
 ip route add 224.0.0.0/4 dev lo
 {sim_cpu}{py} -m ftismc_drake.cli sim-robot --scenario '{scenario}' --set '{LINK % (delay, prediction)}' --lcm-url '{URL}' --duration {duration} \
-    --first-timeout 120 --timeout {timeout} {'--lockstep' if lockstep else ''} > {out}/sim.out 2> {out}/sim.err &
+    --first-timeout 120 --timeout {timeout} {'--lockstep' if lockstep else ''} --out {out}/sim > {out}/sim.out 2> {out}/sim.err &
 sim=$!
 {serve_cpu}{py} -m ftismc_drake.cli serve --controller {controller} --scenario '{scenario}' --set '{LINK % (delay, prediction)}' --lcm-url '{URL}' \
     --duration {duration} --first-timeout 120 --timeout {timeout} --command-timeout {timeout} {spin} --out {out}/serve > {out}/serve.out 2> {out}/serve.err \

@@ -210,6 +210,7 @@ def test_sim_robot_as_the_driver_equals_the_in_process_run_with_the_delay(lockst
     result, reference, k = _answered_in_callback(1, lockstep)
     assert result.stopped is None and result.steps == 30
     assert (result.commanded, result.late_commands, result.held) == (29, 0, 0)
+    assert result.lag == [-1] + [1] * 29  # the gravity hold, then each answer to the status before
     np.testing.assert_array_equal(np.array(result.t), reference.logs["t"][k])
     np.testing.assert_array_equal(np.array(result.q).T, reference.logs["q"][:, k])
     # Not the run without the delay: the delay is in the loop.
@@ -220,6 +221,7 @@ def test_sim_robot_as_the_driver_equals_the_in_process_run_with_the_delay(lockst
 def test_sim_robot_with_the_ideal_link_equals_the_in_process_run_without_it():
     result, reference, k = _answered_in_callback(0, True)
     assert (result.steps, result.commanded, result.late_commands) == (30, 30, 0)
+    assert result.lag == [0] * 30
     np.testing.assert_array_equal(np.array(result.q).T, reference.logs["q"][:, k])
 
 

@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
+
+import numpy as np
 
 from ftismc_drake.cli.common import add_link_arguments, link_from_args, robot_scenario
+from ftismc_drake.runs.io import write_npz
 from ftismc_drake.runs.robot import BadMessage, sim_robot
 
 
@@ -15,6 +19,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lockstep", action="store_true",
                         help="wait for each status's command (up to --timeout) instead of 1 ms, unpaced: the "
                              "two-process loop without deadlines, for a machine too loaded for 1 kHz")
+    parser.add_argument("--out", default=None, metavar="DIR",
+                        help="write DIR/sim_robot.npz: per tick, the end of its period t, q and x there, and the lag of "
+                             "the command applied over it (samples since the status it answers; -1: none)")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -24,6 +31,11 @@ def main(args: argparse.Namespace) -> int:
     except BadMessage as err:
         print(f"ftismc: sim-robot: {err}", file=sys.stderr)
         return 2
+    if args.out:
+        write_npz(Path(args.out) / "sim_robot.npz", {
+            "t": np.asarray(result.t, dtype=float), "q": np.asarray(result.q, dtype=float).T.reshape(-1, len(result.t)),
+            "x": np.asarray(result.x, dtype=float).T.reshape(-1, len(result.t)),
+            "lag": np.asarray(result.lag[: len(result.t)], dtype=int)})
     counts = (f"{result.steps} ticks in {result.wall_s:.2f} s wall: {result.commanded} answered in time, {result.late_commands} with an older "
               f"command, {result.held} held, {result.late_ticks} published late")
     if result.stopped:

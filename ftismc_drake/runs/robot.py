@@ -392,7 +392,9 @@ class SimRobotResult:
     command); late_ticks: ticks published more than one period late (the simulation fell behind
     real time); wall_s: the loop's wall time, s; stopped: None at the duration, else why (one
     line). t, q, x: the time, the joint positions and the simulated task position (truth) at
-    each tick (x computed from q after the loop)."""
+    each tick (x computed from q after the loop). lag: per tick, how many samples before it
+    the status was that the applied command answers (1: in time with arm.command_delay 1; 0
+    with the ideal link's answer in time; -1: no command, the gravity hold or the timeout's)."""
 
     steps: int = 0
     wall_s: float = 0.0
@@ -404,6 +406,7 @@ class SimRobotResult:
     t: list = field(default_factory=list)
     q: list = field(default_factory=list)
     x: list = field(default_factory=list)
+    lag: list = field(default_factory=list)
 
 
 class CommandLink(LeafSystem):
@@ -648,12 +651,19 @@ def sim_robot(scenario: Scenario, link: LinkConfig | None = None, duration: floa
             if command.utime == utime:
                 return command
 
+    sample_of = {}  # status utime -> its sample, for the lag of the command answering it
+
     def publish(msg: lcmt_panda_status) -> float:
         """Stamps `msg` with the wall clock and publishes it; returns when (perf_counter)."""
         stamp = time.perf_counter()
         msg.utime = int(time.time() * 1e6)
+        sample_of[msg.utime] = round(robot.context.get_time() / h)
         lcm.Publish(link.status_channel, msg.encode())
         return stamp
+
+    def applied(command: lcmt_panda_command | None) -> None:
+        k = round(robot.context.get_time() / h)
+        result.lag.append(k - sample_of[command.utime] if command is not None and command.utime in sample_of else -1)
 
     def pace() -> float:
         """Sleeps to the tick's wall time; a tick more than a period behind its clock (one that
@@ -683,8 +693,10 @@ def sim_robot(scenario: Scenario, link: LinkConfig | None = None, duration: floa
                 started = True
                 if pipelined:  # its answer acts from the next tick; this period holds the arm
                     answered = first  # against gravity, the in-process CommandDelay's first period
+                    applied(None)
                     return -robot.plant.CalcGravityGeneralizedForces(robot.plant_context)
                 result.commanded += 1
+                applied(first)
                 return np.asarray(first.joint_torque, dtype=float)
             tick_wall = max(tick_wall + h, time.perf_counter())
         answer = None
@@ -726,11 +738,14 @@ def sim_robot(scenario: Scenario, link: LinkConfig | None = None, duration: floa
             result.held += 1
             result.stopped = (f"no {COMMAND_MESSAGE} on {link.command_channel} for {silent:.3g} s at "
                               f"t = {robot.context.get_time():.3f} s: torque held at gravity compensation and damping, stopped")
+            applied(None)
             return robot.hold_torque()  # over this period, then the loop stops
         if answer is not None:
             result.commanded += 1
+            applied(answer)
             return np.asarray(answer.joint_torque, dtype=float)
         result.late_commands += 1
+        applied(last)
         return np.asarray(last.joint_torque, dtype=float)
 
     robot = SimRobot(scenario, exchange)
