@@ -1,6 +1,12 @@
 """The lateness of a real-time `ftismc serve` run, per controller sample, for `arm.command_ages`.
 
     python scripts/command_ages.py RUN/serve/serve.npz OUT.npy
+    python scripts/command_ages.py RUN/sim/sim_robot.npz OUT.npy    # sim-robot --out's record
+
+From sim_robot.npz (the lag of the command each tick applied) the ages reproduce the robot's
+schedule exactly: the answer to status j "arrives" at the first tick that applied it (age
+(wait - 1/2) h) and never if no tick did; the replayed run then applies the same command at
+every tick as that run did.
 
 serve.npz holds, per cycle, the sample's time t and its `age` (status stamped -> command
 published, s). Sample k = round(t / h) gets that age; a sample serve never answered (a dropped
@@ -28,14 +34,28 @@ def sample_ages(t: np.ndarray, age: np.ndarray, period: float) -> np.ndarray:
     return out
 
 
+def ages_from_lags(lag: np.ndarray, period: float) -> np.ndarray:
+    """Ages that make `ReplayedCommandDelay` apply, at tick k, the command of status k - lag_k
+    (lag -1: none yet); the applied statuses never go back, as the driver's newest never does."""
+    lag = np.asarray(lag, dtype=int)
+    applied = np.where(lag >= 0, np.arange(lag.size) - lag, -1)
+    if np.any(np.diff(applied[applied >= 0]) < 0):
+        raise SystemExit("command_ages.py: the lags apply an older status after a newer one")
+    wait = np.full(lag.size, np.inf)
+    for k, j in enumerate(applied):
+        if j >= 0 and not np.isfinite(wait[j]):
+            wait[j] = k - j
+    return np.where(np.isfinite(wait), (wait - 0.5) * period, np.inf)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("serve_npz")
+    parser.add_argument("serve_npz", help="serve --out's serve.npz, or sim-robot --out's sim_robot.npz")
     parser.add_argument("out")
     parser.add_argument("--period", type=float, default=1e-3, help="the controller's sample period, s")
     args = parser.parse_args(argv)
     data = np.load(args.serve_npz)
-    ages = sample_ages(data["t"], data["age"], args.period)
+    ages = ages_from_lags(data["lag"], args.period) if "lag" in data else sample_ages(data["t"], data["age"], args.period)
     buffer = io.BytesIO()
     np.save(buffer, ages)
     atomic_write_bytes(args.out, buffer.getvalue())

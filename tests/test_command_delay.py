@@ -108,6 +108,14 @@ def test_replayed_ages_come_from_serve_npz_per_sample(tmp_path):
     # two idle cycles at t = 0 (the last is the run's first sample), sample 2 never answered
     ages = module.sample_ages(np.array([0.0, 0.0, 0.001, 0.003]), np.array([9.0, 0.1, 0.2, 0.3]) * 1e-3, H)
     np.testing.assert_array_equal(ages, np.array([0.1e-3, 0.2e-3, np.inf, 0.3e-3]))
+    # sim-robot's lags: tick 0 the hold; 1: c0; 2: c0 again (lag 2); 3: c2 (c1 never); 4: c3
+    lags = [-1, 1, 2, 1, 1]
+    ages = module.ages_from_lags(lags, H)
+    np.testing.assert_allclose(ages[:4], [0.5e-3, np.inf, 0.5e-3, 0.5e-3])
+    held, delayed = _held_then(ReplayedCommandDelay(2, H, [7.0, -3.0], ages), ticks=5)
+    np.testing.assert_array_equal(delayed, [[7.0, -3.0], held[0], held[0], held[2], held[3]])
+    with pytest.raises(SystemExit, match="older status after a newer one"):
+        module.ages_from_lags([-1, 1, 1, 3], H)
 
 
 def test_scenario_command_ages_needs_the_driver_delay_and_a_file(tmp_path):
