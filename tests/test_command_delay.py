@@ -241,3 +241,11 @@ def test_robot_commands_default_to_the_drivers_delay_and_take_an_override():
     assert robot_scenario(parser.parse_args(["sim-robot"])).arm.command_delay == 1
     assert robot_scenario(parser.parse_args(["serve", "--controller", "ctc", "--set", "{arm: {command_delay: 0}}"])).arm.command_delay == 0
     assert load_scenario("panda.yaml", []).arm.command_delay == 0  # the scenario's own default: no delay
+
+
+def test_serve_counts_the_samples_it_skipped():
+    from ftismc_drake.runs.robot import skipped_samples
+    # idle statuses at t = 0 repeat sample 0; samples 3, 4 and 6 have no answer
+    assert skipped_samples(np.array([0.0, 0.0, 1e-3, 2e-3, 5e-3, 7e-3]), H) == 3
+    assert skipped_samples(np.array([0.0, 1e-3, 2e-3]), H) == 0
+    assert skipped_samples(np.zeros(0), H) == 0

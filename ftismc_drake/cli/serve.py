@@ -44,7 +44,7 @@ def main(args: argparse.Namespace) -> int:
             else f"rmse {', '.join(f'{v:.3e}' for v in summary['rmse'])}")
     print(f"serve: {summary['cycles']} commands to t = {summary['t_end']:.3f} s, latency p50 {lat['p50']:.3f} "
           f"p99 {lat['p99']:.3f} max {lat['max']:.3f} ms, {summary['missed_1ms']} answered more than 1 ms after "
-          f"their status, {rmse} m")
+          f"their status, {summary['skipped_samples']} samples skipped, {rmse} m")
     return 0
 
 
@@ -64,6 +64,7 @@ def serve_summary(result, rmse_from: float) -> dict:
         "age_ms": pct(result.age),
         "missed_1ms": int(np.sum(result.age > 1e-3)),
         "dropped_statuses": int(result.dropped),
+        "skipped_samples": int(result.skipped),
         "rmse": [float(v) for v in rmse_after(result.t, e, 0.0)] if result.t.size else [],
         "rmse_after": [float(v) for v in rmse_after(result.t, e, rmse_from)] if result.t.size else [],
         "stopped": result.stopped,

@@ -106,7 +106,10 @@ class ServeResult:
         host): latency plus the transport and the wake-up of this process.
     q, v: the measured state; x: the task position the controller's model computes from q, m.
     x_r, x_d: the admittance reference and the desired path, m.  tau_cmd: the torque sent, N m.
-    dropped: statuses that arrived while an older one was being answered (answered only newest).
+    dropped: statuses that arrived while an older one was being answered (answered only newest);
+        LCM itself discards most of those queued during a stall, so it undercounts.
+    skipped: samples with no status answered (dropped or never received), stepped on the last
+        status held (`Server.answer`): what a stall costs the controller.
     stopped: None when the run reached its duration, else why it stopped (one line).
     """
 
@@ -122,6 +125,7 @@ class ServeResult:
     tau_cmd: np.ndarray
     cycle_cpu: np.ndarray
     dropped: int = 0
+    skipped: int = 0
     stopped: str | None = None
 
     def arrays(self) -> dict[str, np.ndarray]:
@@ -381,7 +385,14 @@ def serve(scenario: Scenario, controller: Controller, link: LinkConfig | None = 
     arrays["x"] = (np.column_stack([server.kinematics.position(q) for q in arrays["q"].T]) if rows
                    else np.zeros(0))
     arrays["cycle_cpu"] = np.asarray(cycle_cpu[: len(rows)], dtype=float)
-    return ServeResult(**arrays, dropped=max(0, dropped), stopped=stopped)
+    return ServeResult(**arrays, dropped=max(0, dropped), skipped=skipped_samples(arrays["t"], server.period),
+                       stopped=stopped)
+
+
+def skipped_samples(t: np.ndarray, period: float) -> int:
+    """The samples between consecutive answered ones (times `t`, s) that had no answer."""
+    k = np.rint(np.asarray(t, dtype=float) / period)
+    return int(np.sum(np.maximum(np.diff(k) - 1, 0))) if k.size else 0
 
 
 @dataclass
