@@ -47,7 +47,7 @@ def out_options() -> dict[str, str]:
 # The arguments each subcommand needs besides --out to start its work (a simulation or a study).
 REQUIRED = {"run": ["--controller", "pid"], "reproduce": [], "plot": ["DIR"], "bench": [],
             "sweep": ["--controller", "pid", "--grid", "gains.switching.rho=[20]"], "tune": [],
-            "serve": ["--controller", "ctc"], "ensemble": [], "work-precision": [], "stability": [],
+            "serve": ["--controller", "ctc"], "sim-robot": [], "ensemble": [], "work-precision": [], "stability": [],
             "limits": [], "mismatch": [], "sensing": [], "reaching": []}
 
 

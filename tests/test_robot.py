@@ -4,6 +4,7 @@ In-process tests use memq:// (one DrakeLcm, nothing on any network); the end-to-
 two commands as processes over UDP multicast inside a network namespace of its own.
 """
 
+import json
 import os
 import re
 import shutil
@@ -584,10 +585,13 @@ wait $sim || echo "sim $?" >> {tmp_path}/rc
     out = {name: (tmp_path / name).read_text() for name in ("rc", "sim.out", "sim.err", "serve.out", "serve.err")}
     assert done.returncode == 0, out
     assert out["rc"].split() == ["serve", "0", "sim", "1"], out
-    # One command per status answered: the idle statuses at t = 0, then one per tick, except a
-    # status that arrived while serve was busy (answered by the next one's command only).
-    match = re.match(r"serve: (\d+) commands to t = 0.300 s", out["serve.out"])
-    assert match and int(match.group(1)) >= 150, out
+    # One command per status answered: the idle statuses at t = 0, then one per tick, except the
+    # statuses that queued while serve was busy (only the newest answered), which serve counts
+    # as skipped; how many depends on the machine's load, so only the accounting is asserted.
+    match = re.match(r"serve: (\d+) commands to t = 0.300 s, .*, (\d+) samples skipped,", out["serve.out"])
+    assert match, out
+    summary = json.loads((tmp_path / "serve" / "summary.json").read_text())
+    assert summary["skipped_samples"] == int(match.group(2))
     sim_err = out["sim.err"].strip()
     assert "\n" not in sim_err, out
     # After serve's last command sim-robot applies it, stale, until --timeout (2 s of wall time)
@@ -605,4 +609,7 @@ wait $sim || echo "sim $?" >> {tmp_path}/rc
     logs = np.load(tmp_path / "serve" / "serve.npz")
     # Idle statuses at t = 0 until sim-robot takes the first command, then one per tick.
     assert logs["t"].size == int(match.group(1)) and np.all(np.diff(logs["t"]) >= 0) and logs["t"][-1] == 0.3
+    answered = np.unique(np.rint(logs["t"] * 1000))
+    assert answered.size + summary["skipped_samples"] == 301  # samples 0..300, each answered or skipped
+    assert answered.size > 1  # ticks were answered, not only the idle statuses
     assert np.max(np.abs(logs["x"] - logs["x_r"])) < 5e-3  # it tracked (ctc: ~1e-4 m in process)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ftismc_drake.cli.common import add_link_arguments, link_from_args, robot_scenario
+from ftismc_drake.cli.common import add_link_arguments, add_out_argument, link_from_args, robot_scenario
 from ftismc_drake.runs.io import write_npz
 from ftismc_drake.runs.robot import BadMessage, sim_robot
 
@@ -19,9 +19,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lockstep", action="store_true",
                         help="wait for each status's command (up to --timeout) instead of 1 ms, unpaced: the "
                              "two-process loop without deadlines, for a machine too loaded for 1 kHz")
-    parser.add_argument("--out", default=None, metavar="DIR",
-                        help="write DIR/sim_robot.npz: per tick, the end of its period t, q and x there, and the lag of "
-                             "the command applied over it (samples since the status it answers; -1: none)")
+    add_out_argument(parser, "folder", "write sim_robot.npz here: per tick, the end of its period t, q and x there, and "
+                                       "the lag of the command applied over it (samples since the status it answers; -1: none)",
+                     default=None)
 
 
 def main(args: argparse.Namespace) -> int:
