@@ -210,3 +210,29 @@ def test_serve_with_the_prediction_equals_the_in_process_run(lockstep):
     np.testing.assert_array_equal(np.array(result.q).T, reference["q"][:, k])
     unpredicted = simulate(_panda(0, duration=0.03), "ftismc_bsp").logs["q"][:, k]
     assert np.abs(np.array(result.q).T - unpredicted).max() > 1e-7
+
+
+def test_serve_after_a_skipped_sample_predicts_with_the_torque_it_sent():
+    """A status serve never answered: its sample is stepped on the last status held, and the
+    torque computed there is never sent, so the controller's hold goes back to the last torque
+    sent; the prediction at the next status takes that one as in flight."""
+    from drake import lcmt_panda_command
+
+    from ftismc_drake.runs.robot import Server
+    from test_robot import status_message
+
+    s = _panda(1, duration=0.01)
+    server = Server(s, "ftismc_bsp")
+    q0 = np.asarray(s.arm.q0)
+
+    def status(k):
+        msg = status_message(q=q0 + 1e-4 * k, t_us=1000 * k)
+        msg.utime = 1_000_000 + 1000 * k
+        return msg.encode()
+
+    sent = [lcmt_panda_command.decode(server.answer(status(k))[2]).joint_torque for k in (0, 1, 2)]
+    server.answer(status(4))  # sample 3 skipped
+    predictor = server.diagram.GetSubsystemByName("delay_predictor")
+    commands, _ = predictor._in_flight(predictor.GetMyContextFromRoot(server.context))
+    np.testing.assert_array_equal(commands[-1], sent[-1])
+    assert np.abs(np.asarray(sent[-1]) - np.asarray(sent[-2])).max() > 0  # distinct commands: a real check

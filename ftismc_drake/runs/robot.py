@@ -291,10 +291,15 @@ class Server:
                 self.diagram.ExecuteInitializationEvents(context)
             else:
                 # Samples without a status of their own (dropped) see the last one held, as a
-                # sampled controller holds its inputs; sample k then reads this one.
+                # sampled controller holds its inputs; sample k then reads this one. The torque
+                # they compute is never sent: the output hold goes back to the last one sent,
+                # which is what the robot applies meanwhile and what the controller's copies of
+                # the link (the delay prediction, the anti-windup's rate limit) must follow.
                 for j in range(self._k + 1, k):
                     context.SetTime(j * self.period)
                     context.SetDiscreteState(self.diagram.EvalUniquePeriodicDiscreteUpdate(context))
+                    if self._held_torque is not None:
+                        self._held_torque[1].SetDiscreteState(0, self._torque)
                 self._status_in.FixValue(context, self._status_value)
                 context.SetTime(k * self.period)
             # What the controller samples at k (before the update moves the admittance's state
