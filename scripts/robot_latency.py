@@ -71,7 +71,12 @@ wait $sim || echo "sim-robot exit $?" >> {out}/rc
     wall = time.perf_counter() - start
     after = os.times()
     texts = {name: (out / name).read_text().strip() for name in ("rc", "sim.out", "sim.err", "serve.out", "serve.err")}
-    if texts["rc"]:
+    # sim-robot ran to the end and serve only missed the very last status (LCM can lose one
+    # while serve is busy; it then waits for it and stops on the lost stream): a whole run.
+    lost = re.search(r"no lcmt_panda_status on \S+ for [\d.]+ s after t = ([\d.]+) s", texts["serve.err"])
+    last_lost = (texts["rc"] == "serve exit 1" and lost is not None and float(lost.group(1)) >= duration - 0.0105
+                 and re.search(rf"^sim-robot: {round(duration * 1000)} ticks", texts["sim.out"]) is not None)
+    if texts["rc"] and not last_lost:
         raise SystemExit(f"two-process run failed: {texts}")
     data = np.load(out / "serve" / "serve.npz")
     t = data["t"]
@@ -80,7 +85,8 @@ wait $sim || echo "sim-robot exit $?" >> {out}/rc
     sim = re.search(r"(\d+) ticks in ([\d.]+) s wall: (\d+) answered in time, (\d+) with an older command, "
                     r"(\d+) held, (\d+) published late", texts["sim.out"])
     return {
-        "serve_line": texts["serve.out"], "sim_robot_line": texts["sim.out"],
+        "serve_line": texts["serve.out"] or texts["serve.err"], "sim_robot_line": texts["sim.out"],
+        "serve_missed_its_last_statuses": last_lost,
         "cycles": int(t[ticks].size),
         "latency_ms": percentiles(data["latency"][ticks]),
         "cpu_ms": percentiles(data["cpu"][ticks]),
