@@ -588,10 +588,12 @@ wait $sim || echo "sim $?" >> {tmp_path}/rc
     # One command per status answered: the idle statuses at t = 0, then one per tick, except the
     # statuses that queued while serve was busy (only the newest answered), which serve counts
     # as skipped; how many depends on the machine's load, so only the accounting is asserted.
-    match = re.match(r"serve: (\d+) commands to t = 0.300 s, .*, (\d+) samples skipped,", out["serve.out"])
-    assert match, out
+    # serve ends on the first status at or after 0.3 s (0.301 s when it skipped the one at 0.3).
+    match = re.match(r"serve: (\d+) commands to t = (0\.3\d\d) s, .*, (\d+) samples skipped,", out["serve.out"])
+    assert match and 0.3 <= float(match.group(2)) < 0.32, out
+    t_end, skipped = float(match.group(2)), int(match.group(3))
     summary = json.loads((tmp_path / "serve" / "summary.json").read_text())
-    assert summary["skipped_samples"] == int(match.group(2))
+    assert summary["skipped_samples"] == skipped
     sim_err = out["sim.err"].strip()
     assert "\n" not in sim_err, out
     # After serve's last command sim-robot applies it, stale, until --timeout (2 s of wall time)
@@ -608,8 +610,8 @@ wait $sim || echo "sim $?" >> {tmp_path}/rc
         assert "torque held at gravity compensation and damping, stopped" in sim_err
     logs = np.load(tmp_path / "serve" / "serve.npz")
     # Idle statuses at t = 0 until sim-robot takes the first command, then one per tick.
-    assert logs["t"].size == int(match.group(1)) and np.all(np.diff(logs["t"]) >= 0) and logs["t"][-1] == 0.3
+    assert logs["t"].size == int(match.group(1)) and np.all(np.diff(logs["t"]) >= 0) and abs(logs["t"][-1] - t_end) < 1e-9
     answered = np.unique(np.rint(logs["t"] * 1000))
-    assert answered.size + summary["skipped_samples"] == 301  # samples 0..300, each answered or skipped
+    assert answered.size + skipped == round(t_end * 1000) + 1  # samples 0..the last, each answered or skipped
     assert answered.size > 1  # ticks were answered, not only the idle statuses
     assert np.max(np.abs(logs["x"] - logs["x_r"])) < 5e-3  # it tracked (ctc: ~1e-4 m in process)
