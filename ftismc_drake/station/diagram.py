@@ -277,8 +277,6 @@ def add_stabilizer(builder: DiagramBuilder, scenario: Scenario, force_port: Outp
                 builder.Connect(station.output(STATE), lag.GetInputPort("plant_state"))
             if lag.HasInputPort("torque"):
                 builder.Connect(controller_torque, lag.GetInputPort("torque"))
-            if lag.HasInputPort("index"):
-                builder.Connect(index.GetOutputPort("index"), lag.GetInputPort("index"))
             builder.Connect(force_port, lag.GetInputPort("force"))
             builder.Connect(velocity.GetOutputPort("velocity"), lag.GetInputPort("velocity"))
             builder.Connect(lag.GetOutputPort("damping"), admittance.GetInputPort("damping_floor"))
@@ -288,10 +286,10 @@ def add_stabilizer(builder: DiagramBuilder, scenario: Scenario, force_port: Outp
 
 
 def need_limits(scenario: Scenario, model_plant: MultibodyPlant) -> dict:
-    """With lag_damping.need_damping_ratio or need_lag, the joint velocity and torque limits its signs read:
+    """With lag_damping.need_damping_ratio, the joint velocity and torque limits its signs read:
     arm.velocity_limit and arm.torque_limit, else the controller's model's own (a robot's
     controller knows its arm's); a limit infinite on every joint is no sign."""
-    if not scenario.admittance.lag_damping.needs:
+    if not scenario.admittance.lag_damping.need_damping_ratio > 0:
         return {}
     a, model = scenario.arm, model_limits(model_plant)
     velocity = tuple(float(v) for v in a.velocity_limit) or tuple(model.velocity)

@@ -79,10 +79,6 @@ class LagDampingParams:
     need_torque: s_on, the share of a joint's torque limit (0 < s_on <= 1) above which the
         controller's torque command is a sign of need.
     need_energy: E_on, J (>= 0): the port's observed energy below -E_on is a sign of need.
-    need_lag: the lag term gamma tau_l K_hat counts only while a sign of need is present (module
-        docstring); false (the default): always, as before.
-    need_index: I_on (>= 0), the instability index of the force read (`InstabilityIndex`) above
-        which is a sign of need; 0 (the default): not a sign.
     """
 
     safety_factor: float = 2.0
@@ -95,8 +91,6 @@ class LagDampingParams:
     need_joint_speed: float = 0.0
     need_torque: float = 0.9
     need_energy: float = 0.001
-    need_lag: bool = False
-    need_index: float = 0.0
 
     def validate(self, prefix: str) -> None:
         require_positive(f"{prefix}.safety_factor", self.safety_factor)
@@ -112,12 +106,6 @@ class LagDampingParams:
             raise ConfigError(f"{prefix}.need_torque", f"must be in (0, 1] (a share of the torque limit), "
                                                        f"got {self.need_torque}")
         require_nonnegative(f"{prefix}.need_energy", self.need_energy)
-        require_nonnegative(f"{prefix}.need_index", self.need_index)
-
-    @property
-    def needs(self) -> bool:
-        """Whether the signs of need are read (a need-driven ratio or lag term)."""
-        return self.need_damping_ratio > 0 or self.need_lag
 
 
 def stiffness_step(num: float, den: float, force: np.ndarray, previous: np.ndarray, velocity: np.ndarray,
@@ -139,9 +127,7 @@ def required_damping(stiffness: float, lag: float, mass: float, params: LagDampi
     # mass-spring's 2 zeta sqrt(m k).
     zeta = max(params.damping_ratio, params.need_damping_ratio) if engaged else params.damping_ratio
     ratio = 2.0 * zeta * float(np.sqrt(mass * stiffness)) if zeta > 0 else 0.0
-    # need_lag: the lag's share only while a sign is present (the loops that show none keep their damping).
-    lag_share = params.safety_factor * lag * stiffness if engaged or not params.need_lag else 0.0
-    return min(params.max_damping, max(lag_share, ratio))
+    return min(params.max_damping, max(params.safety_factor * lag * stiffness, ratio))
 
 
 def need_signs(joint_velocity: np.ndarray, velocity_limit: np.ndarray, torque: np.ndarray, torque_limit: np.ndarray,
@@ -164,9 +150,8 @@ class LagDamping(LeafSystem):
     With params.need_damping_ratio > 0 also output `need` (1: 1 while engaged, else 0), and the
     state gains [W; engaged], zero at the start; with a `velocity_limit` (the n joints' rate
     limits, rad/s; inf: none) input `plant_state` ([q; v], `num_positions` + n), with a
-    `torque_limit` (N m per joint) input `torque` (the controller's command), with
-    params.need_index > 0 input `index` (1: I_s of the force read). Without them the sign is not
-    read. The same with params.need_lag.
+    `torque_limit` (N m per joint) input `torque` (the controller's command). Without them the
+    sign is not read.
     """
 
     def __init__(self, d: int, period: float, lag: float, params: LagDampingParams, mass: float = 0.0,
@@ -181,7 +166,7 @@ class LagDamping(LeafSystem):
         params.validate("LagDamping")
         self.period, self.lag, self.params, self.mass = float(period), float(lag), params, float(mass)
         self._d = d
-        self._need = params.needs
+        self._need = params.need_damping_ratio > 0
         self._limit, self._torque_limit = (np.asarray(a, dtype=float) for a in (velocity_limit, torque_limit))
         for name, limit in (("velocity_limit", self._limit), ("torque_limit", self._torque_limit)):
             if limit.size and not np.all(limit > 0):
@@ -197,7 +182,6 @@ class LagDamping(LeafSystem):
             self._plant_state = self.DeclareVectorInputPort("plant_state", self._nq + n) if n else None
             m = self._torque_limit.size
             self._torque = self.DeclareVectorInputPort("torque", m) if m else None
-            self._index = self.DeclareVectorInputPort("index", 1) if params.need_index > 0 else None
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         ticket = {self.discrete_state_ticket(self._state)}
         self.DeclareVectorOutputPort("damping", 1, lambda c, o: o.SetAtIndex(0, self._damping(c)),
@@ -224,6 +208,5 @@ class LagDamping(LeafSystem):
             joints = self._plant_state.Eval(context)[self._nq:] if self._plant_state is not None else np.zeros(0)
             torque = self._torque.Eval(context) if self._torque is not None else np.zeros(0)
             signs = need_signs(joints, self._limit, torque, self._torque_limit, energy, self.params)
-            oscillating = self._index is not None and float(self._index.Eval(context)[0]) > self.params.need_index
-            state.append([energy, 1.0 if any(signs) or oscillating else 0.0])
+            state.append([energy, 1.0 if any(signs) else 0.0])
         discrete_state.set_value(self._state, np.concatenate(state))
