@@ -215,3 +215,35 @@ def test_need_driven_lag_damping_reads_the_torque_command_and_the_limits_only_wh
     plain = apply_overrides(panda, "{admittance: {stabilizer: lag_damping}}")
     assert need_limits(plain, built.model_plant) == {}
     assert not build_diagram(plain, "ctc").diagram.GetSubsystemByName("lag_damping").HasOutputPort("need")
+
+
+def test_model_gate_gives_ctc_its_servo_and_the_sliding_modes_exact_tracking():
+    # The servo's mass is the heaviest task mass at q0: the largest eigenvalue of
+    # (J M^-1 J^T)^-1, computed here from Drake's mass matrix and translational Jacobian.
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    from ftismc_drake.station.diagram import lag_model
+
+    panda = apply_overrides(load_scenario("panda.yaml"),
+                            "{admittance: {stabilizer: lag_damping, lag_damping: {model_gate: true}}, sensing: {force: observer}}")
+    built = build_diagram(panda, "ctc")
+    lag = built.diagram.GetSubsystemByName("lag_damping")
+    assert "lag_model" in built.log_layout and lag.HasOutputPort("lag_counts")
+    plant = built.model_plant
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, np.asarray(panda.arm.q0, dtype=float))
+    m = plant.CalcMassMatrix(context)
+    task = built.task
+    frame = plant.GetFrameByName(task.frame)
+    j = plant.CalcJacobianTranslationalVelocity(context, JacobianWrtVariable.kV, frame, np.asarray(task.point, dtype=float),
+                                                plant.world_frame(), plant.world_frame())
+    heaviest = float(np.max(np.linalg.eigvalsh(np.linalg.inv(j @ np.linalg.solve(m, j.T)))))
+    servo = lag_model(panda, plant, task, "ctc")["servo"]
+    assert (servo.kp, servo.kd) == (400.0, 40.0) and servo.mass == pytest.approx(heaviest, rel=1e-9)
+    assert 4.0 < servo.mass < 6.0  # docs/stability.md: 0.91, 0.97, 4.87 kg at q0
+    assert lag_model(panda, plant, task, "ismc_bsp") == {"model_axes": ((20.0, 20.0, 100.0),) * 3}  # no servo
+    assert lag.model_unstable(3000.0) is False  # the Panda's ctc: stable without the lag term (the model gate)
+    assert build_diagram(panda, "ismc_bsp").diagram.GetSubsystemByName("lag_damping").model_unstable(3000.0)
+    plain = apply_overrides(panda, "{admittance: {lag_damping: {model_gate: false}}}")
+    assert lag_model(plain, plant, task, "ctc") == {}
+    assert not build_diagram(plain, "ctc").diagram.GetSubsystemByName("lag_damping").HasOutputPort("lag_counts")

@@ -60,7 +60,7 @@ from ftismc_drake.systems.sensing.faults import FaultGuard, SensorFault
 from ftismc_drake.systems.sensing.fixed_time_observer import FixedTimeForceObserver
 from ftismc_drake.systems.sensing.momentum_observer import MomentumObserver
 from ftismc_drake.systems.stabilizers.instability_index import InstabilityIndex
-from ftismc_drake.systems.stabilizers.lag_damping import LagDamping
+from ftismc_drake.systems.stabilizers.lag_damping import LagDamping, Servo
 from ftismc_drake.systems.stabilizers.passivity import PassivityController, PortVelocity
 from ftismc_drake.systems.stabilizers.variable_admittance import VariableAdmittance
 from ftismc_drake.systems.task_space import TaskKinematics, TaskSelection
@@ -244,12 +244,13 @@ def admittance_filter(scenario: Scenario, sampled: bool = False) -> System:
 
 def add_stabilizer(builder: DiagramBuilder, scenario: Scenario, force_port: OutputPort, admittance: System,
                    station: StationPorts, model_plant: MultibodyPlant, model_task: TaskSelection,
-                   controller_torque: OutputPort | None = None) -> tuple[OutputPort, dict]:
+                   controller_torque: OutputPort | None = None, controller: str | None = None) -> tuple[OutputPort, dict]:
     """What sits between the force read and the admittance filter (admittance.stabilizer):
     the passivity controller, whose port velocity the robot measures through its own model; or,
     for the variable admittance, the instability index of the force read. Sampled at the
     controller's rate. `controller_torque`: the controller's command, which lag_damping's
-    need-driven term reads. Returns (the force the admittance filter reads, {name: system})."""
+    need-driven term reads; `controller`: its name, for lag_damping's model gate (`lag_model`).
+    Returns (the force the admittance filter reads, {name: system})."""
     adm, d = scenario.admittance, scenario.task_dim
     period = 1.0 / scenario.control.rate_hz
     if adm.stabilizer == "passivity":
@@ -271,7 +272,8 @@ def add_stabilizer(builder: DiagramBuilder, scenario: Scenario, force_port: Outp
         if adm.stabilizer == "lag_damping":
             velocity = builder.AddNamedSystem("port_velocity", PortVelocity(model_plant, model_task))
             lag = builder.AddNamedSystem("lag_damping", LagDamping(d, period, read_lag(scenario, True), adm.lag_damping,
-                                                                    max(adm.mass), **need_limits(scenario, model_plant)))
+                                                                    max(adm.mass), **need_limits(scenario, model_plant),
+                                                                    **lag_model(scenario, model_plant, model_task, controller)))
             builder.Connect(station.output(STATE), velocity.GetInputPort("plant_state"))
             if lag.HasInputPort("plant_state"):
                 builder.Connect(station.output(STATE), lag.GetInputPort("plant_state"))
@@ -283,6 +285,23 @@ def add_stabilizer(builder: DiagramBuilder, scenario: Scenario, force_port: Outp
             systems.update(port_velocity=velocity, lag_damping=lag)
         return force_port, systems
     return force_port, {}
+
+
+def lag_model(scenario: Scenario, model_plant: MultibodyPlant, model_task: TaskSelection,
+              controller: str | None) -> dict:
+    """With lag_damping.model_gate, the coupled model's axes (k_m, k_b, k_k) and inner loop:
+    computed torque's kp, kd through the heaviest task mass at arm.q0 (the largest eigenvalue of
+    Xi^-1 in the controller's model), every other controller exact tracking (lag_damping.py)."""
+    adm = scenario.admittance
+    if not adm.lag_damping.model_gate:
+        return {}
+    axes = tuple(zip(adm.mass, adm.damping, adm.stiffness))
+    if controller != "ctc":
+        return {"model_axes": axes}
+    q0 = np.asarray(scenario.arm.q0, dtype=float)
+    ts = TaskKinematics(model_plant, model_task).evaluate(np.concatenate([q0, np.zeros(model_plant.num_velocities())]))
+    gains = scenario.gains.ctc
+    return {"model_axes": axes, "servo": Servo(gains.kp, gains.kd, float(np.max(np.linalg.eigvalsh(ts.Xi_inv))))}
 
 
 def need_limits(scenario: Scenario, model_plant: MultibodyPlant) -> dict:
@@ -343,6 +362,8 @@ def stabilizer_signals(stabilizer: dict, admittance: System) -> dict:
                    "admittance_gains": admittance.GetOutputPort("gains"), "tank": admittance.GetOutputPort("tank")}
         if "lag_damping" in stabilizer:
             signals["lag_stiffness"] = stabilizer["lag_damping"].GetOutputPort("stiffness")
+            if stabilizer["lag_damping"].HasOutputPort("lag_counts"):
+                signals["lag_model"] = stabilizer["lag_damping"].GetOutputPort("lag_counts")
             if stabilizer["lag_damping"].HasOutputPort("need"):
                 signals["lag_need"] = stabilizer["lag_damping"].GetOutputPort("need")
         return signals
@@ -387,7 +408,8 @@ def wire_controller_side(builder: DiagramBuilder, scenario: Scenario, side: Cont
     station.connect_command(builder, ctrl.GetOutputPort("generalized_force"))
     side.force_port, side.systems = add_sensing(builder, scenario, station, side.model_plant, side.spec.task)
     stabilized, stabilizer = add_stabilizer(builder, scenario, side.force_port, admittance, station,
-                                            side.model_plant, side.spec.task, ctrl.GetOutputPort("generalized_force"))
+                                            side.model_plant, side.spec.task, ctrl.GetOutputPort("generalized_force"),
+                                            side.controller_name)
     side.systems.update(stabilizer)
     builder.Connect(stabilized, admittance.GetInputPort("force"))
     return side

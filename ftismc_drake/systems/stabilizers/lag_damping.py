@@ -37,7 +37,32 @@ the controller's torque command against the actuators' limits (the inner loop ca
 follow the reference it is given), the third the energy the port has given back, W_k the passivity observer's sum of the force read and the
 port velocity (Hannaford and Ryu 2002, eq 7; with the lag term of passivity.py). Detection then
 damping, as Dimeas and Aspragathos 2016 raise the damping on their index; the variable
-admittance's fall time returns the damping once the sign is gone.
+admittance's fall time returns the damping once the sign is gone. With a hold T_hold > 0
+(`need_hold`) the energy sign counts for n_hold = round(T_hold / h) samples after the last one
+in which it was present (held_k = sign_k or c_{k-1} > 0, c_k = n_hold if sign_k else
+max(c_{k-1} - 1, 0)): it is present only at the troughs of a swing's stored-energy exchange, a
+sample or two at a time, which moves a 20 ms rise by a few per cent. The torque and joint-speed
+signs are not held (a damping kept up after the torque sign hands the hand's stiffness to the
+inner loop: docs/stability.md, fifth session).
+
+With `model_gate` the lag term counts only while the coupled loop's linear model is unstable at
+the estimated stiffness: eq 10 (the admittance's own k_m, k_b, k_k) driven by the force read, a
+first-order lag tau_l and one sample (first-order Pade) behind the hand's spring K_hat (its
+damping B_h left out: it only helps), and the inner loop as the controller makes it. For exact
+tracking (x = x_r: the sliding modes, which reject the hand's force) the characteristic
+polynomial is that of `studies.stability.linear_prediction`,
+
+    (k_m s^2 + k_b s + k_k)(1 + tau_l s)(1 + s h / 2) + K_hat (1 - s h / 2);
+
+for computed torque, whose error e = x - x_r obeys e'' + k_d e' + k_p e = f / m (the hand's
+force f = -K_hat x through the task mass m, which the law does not cancel), x_r = x - e gives
+
+    (m S + K_hat)(k_m s^2 + k_b s + k_k)(1 + tau_l s)(1 + s h / 2) + m K_hat S (1 - s h / 2),
+    S = s^2 + k_d s + k_p,
+
+which tends to the first as k_p, k_d grow. A soft servo (k_p m below the hand's stiffness) puts
+the arm's own passive impedance in series with the admittance, and the lag's negative damping
+no longer reaches the port (docs/stability.md, fifth session: the Panda's and UR5's ctc).
 
 With `contact_observer` (station/diagram.py) the force the admittance reads gains what a
 momentum observer of the whole external force sees beyond the force read: f_read + f_ext_hat -
@@ -47,6 +72,7 @@ f / k_k); with it the contact's force is read, lagged by 1/K_O, and its stiffnes
 and b_req as the hand's does through the observer's lag.
 """
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -79,6 +105,12 @@ class LagDampingParams:
     need_torque: s_on, the share of a joint's torque limit (0 < s_on <= 1) above which the
         controller's torque command is a sign of need.
     need_energy: E_on, J (>= 0): the port's observed energy below -E_on is a sign of need.
+    model_gate: the lag term gamma tau_l K_hat counts only while the coupled linear model (module
+        docstring) is unstable at K_hat; false (the default): always.
+    model_margin: c (>= 1): the model is evaluated at c K_hat (the estimate's error, the hand's
+        damping and what the model leaves out); 1 (the default): at K_hat.
+    need_hold: T_hold, s (>= 0): the energy sign counts for T_hold after the last sample in
+        which it was present (module docstring); 0 (the default): only in those samples.
     """
 
     safety_factor: float = 2.0
@@ -91,6 +123,9 @@ class LagDampingParams:
     need_joint_speed: float = 0.0
     need_torque: float = 0.9
     need_energy: float = 0.001
+    model_gate: bool = False
+    model_margin: float = 1.0
+    need_hold: float = 0.0
 
     def validate(self, prefix: str) -> None:
         require_positive(f"{prefix}.safety_factor", self.safety_factor)
@@ -106,6 +141,9 @@ class LagDampingParams:
             raise ConfigError(f"{prefix}.need_torque", f"must be in (0, 1] (a share of the torque limit), "
                                                        f"got {self.need_torque}")
         require_nonnegative(f"{prefix}.need_energy", self.need_energy)
+        require_nonnegative(f"{prefix}.need_hold", self.need_hold)
+        if not 1.0 <= self.model_margin < np.inf:
+            raise ConfigError(f"{prefix}.model_margin", f"must be >= 1 and finite (a factor on K_hat), got {self.model_margin}")
 
 
 def stiffness_step(num: float, den: float, force: np.ndarray, previous: np.ndarray, velocity: np.ndarray,
@@ -118,16 +156,46 @@ def stiffness_step(num: float, den: float, force: np.ndarray, previous: np.ndarr
     return num, den, max(0.0, num / max(den, floor))
 
 
+@dataclass(frozen=True)
+class Servo:
+    """The inner loop of the coupled model (module docstring): computed torque's error dynamics
+    e'' + kd e' + kp e = f / mass; kp 1/s^2, kd 1/s, mass the task mass along the port, kg."""
+
+    kp: float
+    kd: float
+    mass: float
+
+
+def coupled_loop_unstable(k_h: float, mass: float, damping: float, stiffness: float, lag: float, period: float,
+                          servo: Servo | None = None) -> bool:
+    """Whether the module docstring's characteristic polynomial has a root with Re >= 0: eq 10
+    (k_m = `mass` kg, k_b = `damping` N s/m, k_k = `stiffness` N/m) read through the lag tau_l
+    = `lag` s and one sample (`period` s), the hand K_hat = `k_h` N/m, exact tracking or `servo`."""
+    p = np.polynomial.polynomial
+    # linear_prediction's loop (first-order Pade of the sample), with the servo's series compliance.
+    admittance = p.polymul(p.polymul([stiffness, damping, mass], [1.0, lag]), [1.0, period / 2])
+    delayed = [1.0, -period / 2]
+    if servo is None:
+        char = p.polyadd(admittance, p.polymul([k_h], delayed))
+    else:
+        s_poly = [servo.kp, servo.kd, 1.0]
+        char = p.polyadd(p.polymul(p.polyadd(p.polymul([servo.mass], s_poly), [k_h]), admittance),
+                         p.polymul(p.polymul([servo.mass * k_h], s_poly), delayed))
+    return bool(np.any(np.real(p.polyroots(char)) >= 0))
+
+
 def required_damping(stiffness: float, lag: float, mass: float, params: LagDampingParams,
-                     engaged: bool = False) -> float:
+                     engaged: bool = False, lag_counts: bool = True) -> float:
     """b_req of the module docstring for K_hat = `stiffness` (N/m), tau_l = `lag` (s) and the
     admittance mass k_m = `mass` (kg), capped at max_damping (N s/m); `engaged`: a sign of need
-    is present (the need-driven ratio counts)."""
+    is present (the need-driven ratio counts); `lag_counts`: the lag term counts (with
+    model_gate, the coupled model is unstable)."""
     # Tsumugiwa et al. 2002: the damping from the estimated stiffness; the ratio term is the
     # mass-spring's 2 zeta sqrt(m k).
     zeta = max(params.damping_ratio, params.need_damping_ratio) if engaged else params.damping_ratio
     ratio = 2.0 * zeta * float(np.sqrt(mass * stiffness)) if zeta > 0 else 0.0
-    return min(params.max_damping, max(params.safety_factor * lag * stiffness, ratio))
+    lag_share = params.safety_factor * lag * stiffness if lag_counts else 0.0
+    return min(params.max_damping, max(lag_share, ratio))
 
 
 def need_signs(joint_velocity: np.ndarray, velocity_limit: np.ndarray, torque: np.ndarray, torque_limit: np.ndarray,
@@ -138,6 +206,17 @@ def need_signs(joint_velocity: np.ndarray, velocity_limit: np.ndarray, torque: n
     fast = params.need_joint_speed > 0 and bool(np.any(np.abs(joint_velocity) / velocity_limit > params.need_joint_speed))
     clipped = bool(np.any(np.abs(torque) / torque_limit > params.need_torque))
     return fast, clipped, bool(energy < -params.need_energy)
+
+
+def hold_samples(hold: float, period: float) -> int:
+    """n_hold of the module docstring: T_hold (s) in whole samples of `period` (s)."""
+    return int(round(hold / period))
+
+
+def held_engagement(sign: bool, count: float, hold: int) -> tuple[bool, float]:
+    """(engaged_k, c_k) from sign_k, c_{k-1} and n_hold (module docstring): engaged with a sign
+    and for n_hold samples after the last one."""
+    return sign or count > 0, float(hold) if sign else max(count - 1.0, 0.0)
 
 
 class LagDamping(LeafSystem):
@@ -151,11 +230,15 @@ class LagDamping(LeafSystem):
     state gains [W; engaged], zero at the start; with a `velocity_limit` (the n joints' rate
     limits, rad/s; inf: none) input `plant_state` ([q; v], `num_positions` + n), with a
     `torque_limit` (N m per joint) input `torque` (the controller's command). Without them the
-    sign is not read.
+    sign is not read. With params.need_hold > 0 the state gains c (the samples the term stays
+    engaged for), zero at the start. With params.model_gate (and a lag) `model_axes` gives each
+    axis's (k_m, k_b, k_k) and `servo` the inner loop (None: exact tracking); the state gains
+    the gate (1 while the model is unstable at K_hat), output `lag_counts`.
     """
 
     def __init__(self, d: int, period: float, lag: float, params: LagDampingParams, mass: float = 0.0,
-                 velocity_limit=(), num_positions: int | None = None, torque_limit=()):
+                 velocity_limit=(), num_positions: int | None = None, torque_limit=(),
+                 model_axes: Sequence[tuple[float, float, float]] = (), servo: Servo | None = None):
         super().__init__()
         if not period > 0:
             raise ValueError(f"LagDamping.period: must be > 0 s, got {period}")
@@ -167,13 +250,19 @@ class LagDamping(LeafSystem):
         self.period, self.lag, self.params, self.mass = float(period), float(lag), params, float(mass)
         self._d = d
         self._need = params.need_damping_ratio > 0
+        self._hold = hold_samples(params.need_hold, self.period) if self._need else 0
+        self._gate = params.model_gate and lag > 0
+        self._axes, self._servo = tuple(dict.fromkeys(tuple(float(v) for v in a) for a in model_axes)), servo
+        if self._gate and not self._axes:
+            raise ValueError("LagDamping.model_axes: model_gate needs the admittance's (k_m, k_b, k_k) of each axis")
+        self._gate_index = 3 + d + (2 if self._need else 0) + (1 if self._hold else 0)
         self._limit, self._torque_limit = (np.asarray(a, dtype=float) for a in (velocity_limit, torque_limit))
         for name, limit in (("velocity_limit", self._limit), ("torque_limit", self._torque_limit)):
             if limit.size and not np.all(limit > 0):
                 raise ValueError(f"LagDamping.{name}: must be > 0 on every joint, got {list(limit)}")
         self._force = self.DeclareVectorInputPort("force", d)
         self._velocity = self.DeclareVectorInputPort("velocity", d)
-        self._state = self.DeclareDiscreteState(3 + d + (2 if self._need else 0))
+        self._state = self.DeclareDiscreteState(self._gate_index + (1 if self._gate else 0))
         if self._need:
             n = self._limit.size
             if n and num_positions is None:
@@ -188,13 +277,24 @@ class LagDamping(LeafSystem):
                                      prerequisites_of_calc=ticket)
         self.DeclareVectorOutputPort("stiffness", 1, lambda c, o: o.SetAtIndex(0, c.get_discrete_state(self._state)[2]),
                                      prerequisites_of_calc=ticket)
+        if self._gate:
+            self.DeclareVectorOutputPort("lag_counts", 1,
+                                         lambda c, o: o.SetAtIndex(0, c.get_discrete_state(self._state)[self._gate_index]),
+                                         prerequisites_of_calc=ticket)
         if self._need:
             self.DeclareVectorOutputPort("need", 1, lambda c, o: o.SetAtIndex(0, c.get_discrete_state(self._state)[4 + d]),
                                          prerequisites_of_calc=ticket)
 
     def _damping(self, context: Context) -> float:
         x = context.get_discrete_state(self._state)
-        return required_damping(x[2], self.lag, self.mass, self.params, self._need and x[4 + self._d] > 0.5)
+        return required_damping(x[2], self.lag, self.mass, self.params, self._need and x[4 + self._d] > 0.5,
+                                not self._gate or x[self._gate_index] > 0.5)
+
+    def model_unstable(self, stiffness: float) -> bool:
+        """The coupled model (module docstring) unstable at c K_hat (K_hat = `stiffness`) on any axis."""
+        k_h = self.params.model_margin * stiffness
+        return stiffness > 0 and any(coupled_loop_unstable(k_h, m, b, k, self.lag, self.period, self._servo)
+                                     for m, b, k in self._axes)
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         d = self._d
@@ -208,5 +308,12 @@ class LagDamping(LeafSystem):
             joints = self._plant_state.Eval(context)[self._nq:] if self._plant_state is not None else np.zeros(0)
             torque = self._torque.Eval(context) if self._torque is not None else np.zeros(0)
             signs = need_signs(joints, self._limit, torque, self._torque_limit, energy, self.params)
-            state.append([energy, 1.0 if any(signs) else 0.0])
+            if self._hold:
+                # Only the energy sign is held: the torque and joint-speed signs persist while present.
+                held, count = held_engagement(signs[2], x[5 + d], self._hold)
+                state.append([energy, 1.0 if held or any(signs[:2]) else 0.0, count])
+            else:
+                state.append([energy, 1.0 if any(signs) else 0.0])
+        if self._gate:
+            state.append([1.0 if self.model_unstable(k) else 0.0])
         discrete_state.set_value(self._state, np.concatenate(state))
