@@ -467,63 +467,6 @@ def test_need_driven_term_off_leaves_the_system_as_it_was():
         LagDamping(1, H, 0.0, LagDampingParams(need_damping_ratio=1.0), torque_limit=[0.0])
 
 
-def test_need_hold_counts_whole_samples_after_the_last_sign():
-    # n_hold = round(T_hold / h): 0.2 s at 1 ms is 200 samples, 3.4 ms is 3; the counter engages
-    # with a sign and for exactly n_hold samples after the last one.
-    from ftismc_drake.systems.stabilizers.lag_damping import held_engagement, hold_samples
-
-    assert hold_samples(0.2, H) == 200 and hold_samples(0.0034, H) == 3 and hold_samples(0.0, H) == 0
-    assert held_engagement(True, 0.0, 3) == (True, 3.0)
-    assert held_engagement(False, 3.0, 3) == (True, 2.0)
-    assert held_engagement(False, 1.0, 3) == (True, 0.0)   # the last held sample
-    assert held_engagement(False, 0.0, 3) == (False, 0.0)  # and then not
-    assert held_engagement(True, 1.0, 3) == (True, 3.0)    # a new sign restarts the hold
-    engaged, count = [], 0.0
-    for sign in (True, False, False, False, False, False):
-        on, count = held_engagement(sign, count, 2)
-        engaged.append(on)
-    assert engaged == [True, True, True, False, False, False]
-
-
-def test_need_hold_keeps_the_energy_sign_and_not_the_torque_sign():
-    # One axis, h = 1 ms, k_m = 20 kg, no lag. Energy: f = -0.2 N, v = 0.1 m/s in the first sample
-    # (K_hat = 2000 N/m; W_1 = h f v = -2e-5 J, below -E_on = -1e-5 J: the sign), then f = +0.2 N
-    # (W_2 = 0, W_3 = 2e-5 J: no sign). Held 3 samples: engaged after samples 1-4, not after 5;
-    # without the hold only after sample 1. Engaged after sample 1: 2 sqrt(20 x 2000) = 400 N s/m.
-    # Torque: -11 of 12 N m in the first sample only (E_on = 1 mJ, W far above it): not held.
-    from ftismc_drake.systems.stabilizers.lag_damping import LagDamping, LagDampingParams
-
-    def run(hold, energy_sign):
-        params = LagDampingParams(need_damping_ratio=1.0, need_hold=hold, need_energy=1e-5 if energy_sign else 1e-3)
-        system = LagDamping(1, H, 0.0, params, mass=20.0, num_positions=1, torque_limit=[12.0])
-        simulator = Simulator(system)
-        context = simulator.get_mutable_context()
-        system.GetInputPort("velocity").FixValue(context, [0.1])
-        system.GetInputPort("force").FixValue(context, [-0.2])
-        system.GetInputPort("torque").FixValue(context, [5.0 if energy_sign else -11.0])
-        need, damping = [], []
-        for k in range(6):
-            simulator.AdvanceTo((k + 0.5) * H)
-            if energy_sign:
-                system.GetInputPort("force").FixValue(context, [0.2])
-            system.GetInputPort("torque").FixValue(context, [5.0])
-            need.append(system.GetOutputPort("need").Eval(context)[0])
-            damping.append(system.GetOutputPort("damping").Eval(context)[0])
-        return need, damping, context.get_discrete_state(0).size()
-
-    need, damping, size = run(0.003, True)
-    assert need == [1.0, 1.0, 1.0, 1.0, 0.0, 0.0] and size == 3 + 1 + 2 + 1
-    assert damping[0] == pytest.approx(2.0 * math.sqrt(20.0 * 2000.0))
-    need, _, size = run(0.0, True)
-    assert need == [1.0, 0.0, 0.0, 0.0, 0.0, 0.0] and size == 3 + 1 + 2  # no counter without the hold
-    for hold in (0.003, 0.0):
-        need, damping, _ = run(hold, False)
-        assert need == [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-        assert damping[0] == pytest.approx(400.0) and damping[1] == 0.0
-    with pytest.raises(Exception, match="need_hold"):
-        LagDampingParams(need_hold=-1e-3).validate("lag_damping")
-
-
 def test_coupled_model_against_routh_hurwitz_linear_prediction_and_a_state_space():
     # Without the sample (h -> 0) exact tracking is (k_m s^2 + k_b s + k_k)(1 + tau s) + K: by
     # Routh-Hurwitz stable iff (k_m + k_b tau)(k_b + k_k tau) > k_m tau (k_k + K), i.e. below
@@ -600,14 +543,6 @@ def test_model_gate_counts_the_lag_term_only_where_the_model_is_unstable():
     assert first_sample(gate, [(20.0, 80.0, 100.0), (20.0, 20.0, 100.0)])[:2] == (pytest.approx(80.0), 1.0)  # any axis
     assert first_sample(gate, [(20.0, 20.0, 100.0)], Servo(400.0, 40.0, 4.87)) == (0.0, 0.0, 5)
     assert first_sample(LagDampingParams(), [(20.0, 80.0, 100.0)]) == (pytest.approx(80.0), None, 4)
-    # The margin c: at (20, 80, 100) with one sample K* ~ 4107 N/m, so c = 2.0 (4000 N/m) stays
-    # below it and c = 2.1 (4200 N/m) above.
-    assert first_sample(LagDampingParams(model_gate=True, model_margin=2.0), [(20.0, 80.0, 100.0)])[:2] == (0.0, 0.0)
-    assert first_sample(LagDampingParams(model_gate=True, model_margin=2.1), [(20.0, 80.0, 100.0)])[:2] == (
-        pytest.approx(80.0), 1.0)
-    for bad in (0.99, math.nan, math.inf):
-        with pytest.raises(Exception, match="model_margin"):
-            LagDampingParams(model_margin=bad).validate("lag_damping")
     # Before any motion K_hat = 0: nothing to gate (the lag term is zero anyway).
     system = LagDamping(1, H, 0.02, gate, mass=20.0, model_axes=[(20.0, 20.0, 100.0)])
     assert not system.model_unstable(0.0) and system.model_unstable(2000.0)

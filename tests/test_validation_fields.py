@@ -105,8 +105,6 @@ DOMAINS = {
     "admittance.lag_damping.need_joint_speed": ("0 <= x <= 1 (0: off)", [-1e-3, 1.5, NAN, INF]),
     "admittance.lag_damping.need_torque": ("0 < x <= 1", [0.0, 1.5, NAN, INF]),
     "admittance.lag_damping.need_energy": NONNEGATIVE,
-    "admittance.lag_damping.need_hold": NONNEGATIVE,
-    "admittance.lag_damping.model_margin": ("1 <= x < inf", [0.99, NAN, INF]),
     "metrics.certificate.peak_speed": POSITIVE,
     "metrics.certificate.final_speed": POSITIVE,
     "metrics.certificate.settled_speed": POSITIVE,

@@ -37,13 +37,7 @@ the controller's torque command against the actuators' limits (the inner loop ca
 follow the reference it is given), the third the energy the port has given back, W_k the passivity observer's sum of the force read and the
 port velocity (Hannaford and Ryu 2002, eq 7; with the lag term of passivity.py). Detection then
 damping, as Dimeas and Aspragathos 2016 raise the damping on their index; the variable
-admittance's fall time returns the damping once the sign is gone. With a hold T_hold > 0
-(`need_hold`) the energy sign counts for n_hold = round(T_hold / h) samples after the last one
-in which it was present (held_k = sign_k or c_{k-1} > 0, c_k = n_hold if sign_k else
-max(c_{k-1} - 1, 0)): it is present only at the troughs of a swing's stored-energy exchange, a
-sample or two at a time, which moves a 20 ms rise by a few per cent. The torque and joint-speed
-signs are not held (a damping kept up after the torque sign hands the hand's stiffness to the
-inner loop: docs/stability.md, fifth session).
+admittance's fall time returns the damping once the sign is gone.
 
 With `model_gate` the lag term counts only while the coupled loop's linear model is unstable at
 the estimated stiffness: eq 10 (the admittance's own k_m, k_b, k_k) driven by the force read, a
@@ -107,10 +101,6 @@ class LagDampingParams:
     need_energy: E_on, J (>= 0): the port's observed energy below -E_on is a sign of need.
     model_gate: the lag term gamma tau_l K_hat counts only while the coupled linear model (module
         docstring) is unstable at K_hat; false (the default): always.
-    model_margin: c (>= 1): the model is evaluated at c K_hat (the estimate's error, the hand's
-        damping and what the model leaves out); 1 (the default): at K_hat.
-    need_hold: T_hold, s (>= 0): the energy sign counts for T_hold after the last sample in
-        which it was present (module docstring); 0 (the default): only in those samples.
     """
 
     safety_factor: float = 2.0
@@ -124,8 +114,6 @@ class LagDampingParams:
     need_torque: float = 0.9
     need_energy: float = 0.001
     model_gate: bool = False
-    model_margin: float = 1.0
-    need_hold: float = 0.0
 
     def validate(self, prefix: str) -> None:
         require_positive(f"{prefix}.safety_factor", self.safety_factor)
@@ -141,9 +129,6 @@ class LagDampingParams:
             raise ConfigError(f"{prefix}.need_torque", f"must be in (0, 1] (a share of the torque limit), "
                                                        f"got {self.need_torque}")
         require_nonnegative(f"{prefix}.need_energy", self.need_energy)
-        require_nonnegative(f"{prefix}.need_hold", self.need_hold)
-        if not 1.0 <= self.model_margin < np.inf:
-            raise ConfigError(f"{prefix}.model_margin", f"must be >= 1 and finite (a factor on K_hat), got {self.model_margin}")
 
 
 def stiffness_step(num: float, den: float, force: np.ndarray, previous: np.ndarray, velocity: np.ndarray,
@@ -208,17 +193,6 @@ def need_signs(joint_velocity: np.ndarray, velocity_limit: np.ndarray, torque: n
     return fast, clipped, bool(energy < -params.need_energy)
 
 
-def hold_samples(hold: float, period: float) -> int:
-    """n_hold of the module docstring: T_hold (s) in whole samples of `period` (s)."""
-    return int(round(hold / period))
-
-
-def held_engagement(sign: bool, count: float, hold: int) -> tuple[bool, float]:
-    """(engaged_k, c_k) from sign_k, c_{k-1} and n_hold (module docstring): engaged with a sign
-    and for n_hold samples after the last one."""
-    return sign or count > 0, float(hold) if sign else max(count - 1.0, 0.0)
-
-
 class LagDamping(LeafSystem):
     """b_req = max(gamma tau_l K_hat, 2 zeta sqrt(k_m K_hat)) every `period` s (module docstring).
 
@@ -230,8 +204,7 @@ class LagDamping(LeafSystem):
     state gains [W; engaged], zero at the start; with a `velocity_limit` (the n joints' rate
     limits, rad/s; inf: none) input `plant_state` ([q; v], `num_positions` + n), with a
     `torque_limit` (N m per joint) input `torque` (the controller's command). Without them the
-    sign is not read. With params.need_hold > 0 the state gains c (the samples the term stays
-    engaged for), zero at the start. With params.model_gate (and a lag) `model_axes` gives each
+    sign is not read. With params.model_gate (and a lag) `model_axes` gives each
     axis's (k_m, k_b, k_k) and `servo` the inner loop (None: exact tracking); the state gains
     the gate (1 while the model is unstable at K_hat), output `lag_counts`.
     """
@@ -250,12 +223,11 @@ class LagDamping(LeafSystem):
         self.period, self.lag, self.params, self.mass = float(period), float(lag), params, float(mass)
         self._d = d
         self._need = params.need_damping_ratio > 0
-        self._hold = hold_samples(params.need_hold, self.period) if self._need else 0
         self._gate = params.model_gate and lag > 0
         self._axes, self._servo = tuple(dict.fromkeys(tuple(float(v) for v in a) for a in model_axes)), servo
         if self._gate and not self._axes:
             raise ValueError("LagDamping.model_axes: model_gate needs the admittance's (k_m, k_b, k_k) of each axis")
-        self._gate_index = 3 + d + (2 if self._need else 0) + (1 if self._hold else 0)
+        self._gate_index = 3 + d + (2 if self._need else 0)
         self._limit, self._torque_limit = (np.asarray(a, dtype=float) for a in (velocity_limit, torque_limit))
         for name, limit in (("velocity_limit", self._limit), ("torque_limit", self._torque_limit)):
             if limit.size and not np.all(limit > 0):
@@ -291,9 +263,8 @@ class LagDamping(LeafSystem):
                                 not self._gate or x[self._gate_index] > 0.5)
 
     def model_unstable(self, stiffness: float) -> bool:
-        """The coupled model (module docstring) unstable at c K_hat (K_hat = `stiffness`) on any axis."""
-        k_h = self.params.model_margin * stiffness
-        return stiffness > 0 and any(coupled_loop_unstable(k_h, m, b, k, self.lag, self.period, self._servo)
+        """The coupled model (module docstring) unstable at K_hat = `stiffness` on any axis."""
+        return stiffness > 0 and any(coupled_loop_unstable(stiffness, m, b, k, self.lag, self.period, self._servo)
                                      for m, b, k in self._axes)
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
@@ -308,12 +279,7 @@ class LagDamping(LeafSystem):
             joints = self._plant_state.Eval(context)[self._nq:] if self._plant_state is not None else np.zeros(0)
             torque = self._torque.Eval(context) if self._torque is not None else np.zeros(0)
             signs = need_signs(joints, self._limit, torque, self._torque_limit, energy, self.params)
-            if self._hold:
-                # Only the energy sign is held: the torque and joint-speed signs persist while present.
-                held, count = held_engagement(signs[2], x[5 + d], self._hold)
-                state.append([energy, 1.0 if held or any(signs[:2]) else 0.0, count])
-            else:
-                state.append([energy, 1.0 if any(signs) else 0.0])
+            state.append([energy, 1.0 if any(signs) else 0.0])
         if self._gate:
             state.append([1.0 if self.model_unstable(k) else 0.0])
         discrete_state.set_value(self._state, np.concatenate(state))
