@@ -465,3 +465,87 @@ def test_need_driven_term_off_leaves_the_system_as_it_was():
             LagDampingParams(**{name: bad}).validate("lag_damping")
     with pytest.raises(ValueError, match="torque_limit"):
         LagDamping(1, H, 0.0, LagDampingParams(need_damping_ratio=1.0), torque_limit=[0.0])
+
+
+def test_coupled_model_against_routh_hurwitz_linear_prediction_and_a_state_space():
+    # Without the sample (h -> 0) exact tracking is (k_m s^2 + k_b s + k_k)(1 + tau s) + K: by
+    # Routh-Hurwitz stable iff (k_m + k_b tau)(k_b + k_k tau) > k_m tau (k_k + K), i.e. below
+    # K* = (k_m + k_b tau)(k_b + k_k tau) / (k_m tau) - k_k = 20.4 x 22 / 0.4 - 100 = 1022 N/m
+    # (20 kg, 20 N s/m, 100 N/m, tau 0.02 s); for k_b = 80: 21.6 x 82 / 0.4 - 100 = 4328 N/m.
+    from ftismc_drake.studies.stability import linear_prediction
+    from ftismc_drake.systems.stabilizers.lag_damping import Servo, coupled_loop_unstable
+
+    tiny = 1e-9
+    assert not coupled_loop_unstable(1000.0, 20.0, 20.0, 100.0, 0.02, tiny)
+    assert coupled_loop_unstable(1045.0, 20.0, 20.0, 100.0, 0.02, tiny)
+    assert not coupled_loop_unstable(4300.0, 20.0, 80.0, 100.0, 0.02, tiny)
+    assert coupled_loop_unstable(4360.0, 20.0, 80.0, 100.0, 0.02, tiny)
+    # With one sample, exact tracking is the study's linear prediction without the human's damping.
+    for k in (300.0, 900.0, 1000.0, 3000.0, 10000.0):
+        for m, b in ((20.0, 20.0), (20.0, 80.0), (5.0, 20.0)):
+            assert coupled_loop_unstable(k, m, b, 100.0, 0.02, H) == (not linear_prediction(k, m, b, 100.0, 50.0, H, 0.0))
+
+    # Computed torque against the state space it stands for: states [x, x', xi, xi', r, w], the
+    # hand f = -K x, the read r' = (f - r) / tau, the sample's Pade w' = (r - w) 2 / h read as
+    # 2 w - r, eq 10 for xi, and x'' = xi'' + kd (xi' - x') + kp (xi - x) + f / m.
+    def state_space_unstable(k, km, kb, kk, tau, h, servo):
+        xidd = np.array([0.0, 0.0, -kk, -kb, -1.0, 2.0]) / km
+        f = np.array([-k, 0.0, 0.0, 0.0, 0.0, 0.0])
+        a = np.zeros((6, 6))
+        a[0, 1] = a[2, 3] = 1.0
+        a[3] = xidd
+        a[1] = xidd + f / servo.mass
+        a[1, 3] += servo.kd
+        a[1, 1] -= servo.kd
+        a[1, 2] += servo.kp
+        a[1, 0] -= servo.kp
+        a[4] = (f - np.eye(6)[4]) / tau
+        a[5] = (np.eye(6)[4] - np.eye(6)[5]) * 2.0 / h
+        return bool(np.max(np.real(np.linalg.eigvals(a))) >= 0)
+
+    verdicts = set()
+    for servo in (Servo(400.0, 40.0, 4.87), Servo(4000.0, 126.5, 3.0), Servo(400.0, 40.0, 8.04)):
+        for k in (1000.0, 3000.0, 10000.0, 30000.0):
+            for m, b in ((20.0, 20.0), (20.0, 80.0), (5.0, 20.0)):
+                unstable = coupled_loop_unstable(k, m, b, 100.0, 0.02, H, servo)
+                assert unstable == state_space_unstable(k, m, b, 100.0, 0.02, H, servo)
+                verdicts.add(unstable)
+    assert verdicts == {True, False}  # both sides met
+    # A stiff servo is exact tracking; the Panda's ctc (kp 400 through 4.87 kg) is stable where
+    # exact tracking is not (3000 N/m on 20 kg, 20 N s/m).
+    stiff = Servo(1e8, 2e4, 3.0)
+    for k in (1000.0, 3000.0, 10000.0):
+        assert coupled_loop_unstable(k, 20.0, 20.0, 100.0, 0.02, H, stiff) == coupled_loop_unstable(k, 20.0, 20.0, 100.0, 0.02, H)
+    assert coupled_loop_unstable(3000.0, 20.0, 20.0, 100.0, 0.02, H)
+    assert not coupled_loop_unstable(3000.0, 20.0, 20.0, 100.0, 0.02, H, Servo(400.0, 40.0, 4.87))
+
+
+def test_model_gate_counts_the_lag_term_only_where_the_model_is_unstable():
+    # One axis, h = 1 ms, tau_l = 0.02 s; the first sample estimates K_hat = 2000 N/m (f = -0.2 N,
+    # v = 0.1 m/s, as above). Eq 10 at (20 kg, 20 N s/m, 100 N/m) is unstable there (K* ~ 1022):
+    # b_req = gamma tau_l K_hat = 2 x 0.02 x 2000 = 80 N s/m; at (20, 80, 100) stable (K* ~ 4328):
+    # 0; with the Panda's ctc as the servo stable: 0. Without the gate: 80, and no new state.
+    from ftismc_drake.systems.stabilizers.lag_damping import LagDamping, LagDampingParams, Servo
+
+    def first_sample(params, axes=(), servo=None):
+        system = LagDamping(1, H, 0.02, params, mass=20.0, model_axes=axes, servo=servo)
+        simulator = Simulator(system)
+        context = simulator.get_mutable_context()
+        system.GetInputPort("velocity").FixValue(context, [0.1])
+        system.GetInputPort("force").FixValue(context, [-0.2])
+        simulator.AdvanceTo(0.5 * H)
+        counts = system.GetOutputPort("lag_counts").Eval(context)[0] if system.HasOutputPort("lag_counts") else None
+        return system.GetOutputPort("damping").Eval(context)[0], counts, context.get_discrete_state(0).size()
+
+    gate = LagDampingParams(model_gate=True)
+    assert first_sample(gate, [(20.0, 20.0, 100.0)]) == (pytest.approx(80.0), 1.0, 5)
+    assert first_sample(gate, [(20.0, 80.0, 100.0)]) == (0.0, 0.0, 5)
+    assert first_sample(gate, [(20.0, 80.0, 100.0), (20.0, 20.0, 100.0)])[:2] == (pytest.approx(80.0), 1.0)  # any axis
+    assert first_sample(gate, [(20.0, 20.0, 100.0)], Servo(400.0, 40.0, 4.87)) == (0.0, 0.0, 5)
+    assert first_sample(LagDampingParams(), [(20.0, 80.0, 100.0)]) == (pytest.approx(80.0), None, 4)
+    # Before any motion K_hat = 0: nothing to gate (the lag term is zero anyway).
+    system = LagDamping(1, H, 0.02, gate, mass=20.0, model_axes=[(20.0, 20.0, 100.0)])
+    assert not system.model_unstable(0.0) and system.model_unstable(2000.0)
+    with pytest.raises(ValueError, match="model_axes"):
+        LagDamping(1, H, 0.02, gate, mass=20.0)
+    assert not LagDamping(1, H, 0.0, gate, mass=20.0).HasOutputPort("lag_counts")  # no lag, no gate
