@@ -236,3 +236,32 @@ def test_serve_after_a_skipped_sample_predicts_with_the_torque_it_sent():
     commands, _ = predictor._in_flight(predictor.GetMyContextFromRoot(server.context))
     np.testing.assert_array_equal(commands[-1], sent[-1])
     assert np.abs(np.asarray(sent[-1]) - np.asarray(sent[-2])).max() > 0  # distinct commands: a real check
+
+
+def test_the_step_taken_ahead_is_the_models_step_to_a_thousandth():
+    """N = 1: the output uses the model's step taken in the update before, at the state it
+    predicted, corrected for the torques by M^-1; against the model's step at the measured state
+    (`predict`), over 300 samples of the closed loop. Measured: velocities 1.2e-6 rad/s at most
+    against steps of up to 5.7e-3 (2.1e-4 of them), positions 1.2e-9 rad against 1.6e-4."""
+    scenario = _panda(1)
+    built = build_diagram(scenario, "ftismc_bsp")
+    predictor = built.systems["delay_predictor"]
+    simulator = Simulator(built.diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    root = simulator.get_mutable_context()
+    built.seed(root)
+    built.plant.SetPositionsAndVelocities(built.plant.GetMyMutableContextFromRoot(root),
+                                          initial_state(scenario, built.plant.num_velocities()))
+    gap, step = [], []
+    for k in range(1, 301):
+        simulator.AdvanceTo(k * H)
+        context = predictor.GetMyContextFromRoot(root)
+        ahead = predictor.GetOutputPort("state_predicted").Eval(context)
+        x = predictor.GetInputPort("plant_state").Eval(context)
+        exact = predictor.predict(x, *predictor._in_flight(context), predictor.GetInputPort("torque_external").Eval(context))
+        gap.append(np.abs(ahead - exact))
+        step.append(np.abs(exact - x))
+    gap, step = np.array(gap), np.array(step)
+    assert gap[1:].max() > 0  # the step taken ahead is in use (not the exact one)
+    for part in (slice(0, 7), slice(7, 14)):
+        assert gap[:, part].max() < 1e-3 * step[:, part].max()

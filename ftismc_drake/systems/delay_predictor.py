@@ -64,7 +64,17 @@ class DelayPredictor(LeafSystem):
     Input  `commanded`: the controller's held torque output (n), N m.
     Input  `torque_external`: (with `external`) the external joint torque (n), N m.
     Output `state_predicted`: [q; v] predicted at t_k + N h.
-    State: [c_(k-N) ... c_(k-2) ((N - 1) n); a_(k-1) (n); 1 once a sample ended].
+    State: [c_(k-N) ... c_(k-2) ((N - 1) n); a_(k-1) (n); 1 once a sample ended]; with N = 1 on
+        an arm whose q-dot is v, a second group [vdot_0 (n); M^-1 (n n); a_0 (n); tau_ext,0 (n);
+        1 once set]: the model's step taken ahead (below).
+
+    With N = 1 (an arm whose q-dot is v) the model's forward dynamics are evaluated in the
+    update, not in the output: the update at t_k takes x_hat(t_k+1) (this output) and keeps
+    vdot_0 = f(x_hat, a_k, tau_ext(t_k)) and M(x_hat)^-1; the output at t_k+1 is then
+    vdot = vdot_0 + M^-1 (a_k+1 - a_k + tau_ext(t_k+1) - tau_ext(t_k)), exact in the torques (vdot
+    is affine in them below the effort limits) and evaluated at the predicted state instead of
+    the measured one (they differ by the prediction's own error). serve computes the update
+    after sending its command, so the model's cost leaves the path from status to command.
     """
 
     def __init__(self, plant: MultibodyPlant, period: float, samples: int, initial: Sequence[float],
@@ -97,8 +107,12 @@ class DelayPredictor(LeafSystem):
         self._external = self.DeclareVectorInputPort("torque_external", n) if external else None
         queue = np.tile(start, self.samples - 1)
         self._state = self.DeclareDiscreteState(np.concatenate([queue, start, [0.0]]))
-        self.DeclareVectorOutputPort("state_predicted", nq + n, self._output,
-                                     {self.all_input_ports_ticket(), self.discrete_state_ticket(self._state)})
+        self._ahead = self.samples == 1 and self._qdot_is_v
+        tickets = {self.all_input_ports_ticket(), self.discrete_state_ticket(self._state)}
+        if self._ahead:
+            self._lin = self.DeclareDiscreteState(np.zeros(n * n + 3 * n + 1))
+            tickets.add(self.discrete_state_ticket(self._lin))
+        self._predicted = self.DeclareVectorOutputPort("state_predicted", nq + n, self._output, tickets)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
 
     def _in_flight(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
@@ -112,8 +126,20 @@ class DelayPredictor(LeafSystem):
         return np.vstack([x[: (self.samples - 1) * n].reshape(self.samples - 1, n), newest]), applied
 
     def _output(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self.predict(self._state_in.Eval(context), *self._in_flight(context),
-                                          self._external.Eval(context) if self._external is not None else None))
+        state, (commands, applied) = self._state_in.Eval(context), self._in_flight(context)
+        external = self._external.Eval(context) if self._external is not None else None
+        if self._ahead:
+            lin = context.get_discrete_state(self._lin).value()
+            if lin[-1] != 0.0:
+                n, nq, h = self._n, self._nq, self.period
+                vdot0, minv = lin[:n], lin[n:n + n * n].reshape(n, n)
+                a0, ext0 = lin[n + n * n:2 * n + n * n], lin[2 * n + n * n:3 * n + n * n]
+                a = commands[0] if self._step is None else limit_rate(commands[0], applied, self._step)
+                change = a - a0 + (external - ext0 if external is not None else 0.0)
+                v = state[nq:] + h * (vdot0 + minv @ change)
+                output.SetFromVector(np.concatenate([state[:nq] + h * v, v]))  # semi-implicit Euler
+                return
+        output.SetFromVector(self.predict(state, commands, applied, external))
 
     def predict(self, state: np.ndarray, commands: np.ndarray, applied: np.ndarray,
                 torque_external: np.ndarray | None = None) -> np.ndarray:
@@ -141,3 +167,12 @@ class DelayPredictor(LeafSystem):
         # The sample that begins now applies c_(k-N): the limiter's state moves on by it.
         a = commands[0] if self._step is None else limit_rate(commands[0], applied, self._step)
         discrete_state.get_mutable_vector(self._state).SetFromVector(np.concatenate([commands[1:].ravel(), a, [1.0]]))
+        if self._ahead:  # the model's step for the next output, at the state this one predicts
+            external = self._external.Eval(context) if self._external is not None else np.zeros(self._n)
+            ahead = self._predicted.Eval(context)
+            self._applied.GetMutableData().get_mutable_value().SetFromVector(external)
+            self._actuation.GetMutableData().get_mutable_value().SetFromVector(a)
+            self._plant.SetPositionsAndVelocities(self._model, ahead)
+            vdot0 = self._plant.EvalTimeDerivatives(self._model).CopyToVector()[self._nq:]
+            minv = np.linalg.inv(self._plant.CalcMassMatrix(self._model))
+            discrete_state.get_mutable_vector(self._lin).SetFromVector(np.concatenate([vdot0, minv.ravel(), a, external, [1.0]]))
