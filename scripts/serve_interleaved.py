@@ -4,8 +4,8 @@ drift (this VM's speed varies from minute to minute) falls on both alike.
 
     python scripts/serve_interleaved.py [--set-a YAML] [--set-b YAML] [--rounds 3] [--duration 1]
 
-The statuses come from one lockstep run of SimRobot answered by serve with setting A (panda.yaml,
-robot_estimate, ftismc_bsp). Per round: fresh Servers; per status, each answers it (status ->
+The statuses come from one lockstep run of SimRobot answered by a Server with setting A
+(panda.yaml, robot_estimate, ftismc_bsp; `robot_profile.record`). Per round: fresh Servers; per status, each answers it (status ->
 command: `answer`) and moves on to the next sample (`advance`, after the command in serve).
 Prints p50 / p99 of both parts after the first 0.1 s. A benchmark: it asserts nothing.
 """
@@ -17,33 +17,12 @@ import sys
 import time
 
 import numpy as np
-from drake import lcmt_panda_command, lcmt_panda_status
-from pydrake.lcm import DrakeLcm
+from robot_profile import record
 
-from ftismc_drake.runs.robot import LinkConfig, Server, SimRobot, serve
+from ftismc_drake.runs.robot import Server
 from ftismc_drake.station.scenario import load_scenario
 
 BASE = ["sensing: {force: robot_estimate}", "{arm: {command_delay: 1}}"]
-
-
-def recorded_statuses(scenario, controller: str) -> list[bytes]:
-    lcm, robot, statuses = DrakeLcm("memq://"), SimRobot(scenario), []
-
-    def publish():
-        msg = robot.status(lcmt_panda_status.kMove)
-        msg.utime = int(time.time() * 1e6)
-        statuses.append(msg.encode())
-        lcm.Publish("PANDA_STATUS", statuses[-1])
-
-    def on_command(data):
-        robot.step(lcmt_panda_command.decode(data).joint_torque)
-        robot.settle()
-        publish()
-
-    lcm.Subscribe("PANDA_COMMAND", on_command)
-    serve(scenario, controller, LinkConfig("memq://", first_timeout=5.0, timeout=5.0, command_timeout=60.0), lcm=lcm,
-          on_ready=lambda: (robot.settle(), publish()))
-    return statuses
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -56,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     settings = {"A": load_scenario("panda.yaml", BASE + args.set_a, duration=args.duration),
                 "B": load_scenario("panda.yaml", BASE + args.set_b, duration=args.duration)}
-    statuses = recorded_statuses(settings["A"], args.controller)
+    _, statuses, _ = record(settings["A"], args.controller)
     skip = int(round(0.1 * settings["A"].control.rate_hz))
     print(f"A: {BASE + args.set_a}\nB: {BASE + args.set_b}\n{len(statuses)} statuses; CPU us, p50 / p99")
     for r in range(args.rounds):

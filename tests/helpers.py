@@ -1,23 +1,17 @@
 """Shared test helpers: running a built diagram and recomputing quantities from its logs."""
 
 import numpy as np
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from ftismc_drake.station.diagram import build_diagram
-from ftismc_drake.runs.simulate import collect_logs, initial_state
+from ftismc_drake.runs.simulate import collect_logs, start_simulator
 from ftismc_drake.systems.disturbance import eq35
 
 
 def run_built(scenario, controller, duration):
     """Builds and simulates; returns (built, simulator, logs)."""
     built = build_diagram(scenario, controller)
-    sim = Simulator(built.diagram)
-    ApplySimulatorConfig(scenario.simulator, sim)
+    sim = start_simulator(scenario, built)
     ctx = sim.get_mutable_context()
-    built.seed(ctx)
-    built.plant.SetPositionsAndVelocities(
-        built.plant.GetMyMutableContextFromRoot(ctx), initial_state(scenario, built.plant.num_velocities())
-    )
     sim.Initialize()
     sim.AdvanceTo(duration)
     return built, sim, collect_logs(built, ctx)

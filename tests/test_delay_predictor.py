@@ -3,12 +3,12 @@ docs/robot.md, "Predicting across the driver's delay")."""
 
 import numpy as np
 import pytest
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, Sine, ZeroOrderHold
 
 from ftismc_drake.arms.plant import make_model_plant
-from ftismc_drake.runs.simulate import initial_state
+from ftismc_drake.runs.simulate import start_simulator
 from ftismc_drake.station.diagram import build_diagram
 from ftismc_drake.station.scenario import load_scenario
 from ftismc_drake.systems.delay_predictor import DelayPredictor, reference_shift
@@ -144,12 +144,9 @@ def _predicted_and_actual(scenario, controller="ftismc_bsp", samples=300):
     """(the state the controller reads at each t_k, k = 1..samples; the arm's state there)."""
     built = build_diagram(scenario, controller)
     predictor = built.systems["delay_predictor"]
-    simulator = Simulator(built.diagram)
-    ApplySimulatorConfig(scenario.simulator, simulator)
+    simulator = start_simulator(scenario, built)
     root = simulator.get_mutable_context()
-    built.seed(root)
-    plant_context = built.plant.GetMyMutableContextFromRoot(root)
-    built.plant.SetPositionsAndVelocities(plant_context, initial_state(scenario, built.plant.num_velocities()))
+    plant_context = built.plant.GetMyContextFromRoot(root)
     actual, predicted = [], []
     for k in range(1, samples + 1):
         simulator.AdvanceTo(k * H)  # before the updates at t_k: what the controller reads now
@@ -246,12 +243,8 @@ def test_the_step_taken_ahead_is_the_models_step_to_a_thousandth():
     scenario = _panda(1)
     built = build_diagram(scenario, "ftismc_bsp")
     predictor = built.systems["delay_predictor"]
-    simulator = Simulator(built.diagram)
-    ApplySimulatorConfig(scenario.simulator, simulator)
+    simulator = start_simulator(scenario, built)
     root = simulator.get_mutable_context()
-    built.seed(root)
-    built.plant.SetPositionsAndVelocities(built.plant.GetMyMutableContextFromRoot(root),
-                                          initial_state(scenario, built.plant.num_velocities()))
     gap, step = [], []
     for k in range(1, 301):
         simulator.AdvanceTo(k * H)

@@ -73,6 +73,18 @@ def collect_model_terms(built: BuiltDiagram, context) -> np.ndarray | None:
     return None if rows is None else built.log.FindLog(context).data()[rows]
 
 
+def start_simulator(scenario: Scenario, built: BuiltDiagram) -> Simulator:
+    """Drake's Simulator on `built`, configured by scenario.simulator, with its random sources
+    seeded and the arm at arm.q0, v0; not yet initialized."""
+    simulator = Simulator(built.diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    context = simulator.get_mutable_context()
+    built.seed(context)
+    built.plant.SetPositionsAndVelocities(built.plant.GetMyMutableContextFromRoot(context),
+                                          initial_state(scenario, built.plant.num_velocities()))
+    return simulator
+
+
 def simulate(
     scenario: Scenario,
     controller: str | ControllerFactory,
@@ -83,12 +95,8 @@ def simulate(
     """Builds and runs the scenario with Drake's Simulator; returns logs and scores."""
     built = build_diagram(scenario, controller, before_build=before_build)
     duration = scenario.duration if duration is None else float(duration)
-    simulator = Simulator(built.diagram)
-    ApplySimulatorConfig(scenario.simulator, simulator)
+    simulator = start_simulator(scenario, built)
     context = simulator.get_mutable_context()
-    built.seed(context)
-    plant_context = built.plant.GetMyMutableContextFromRoot(context)
-    built.plant.SetPositionsAndVelocities(plant_context, initial_state(scenario, built.plant.num_velocities()))
     safety = scenario.safety
     report = preflight.check(scenario, built.kinematics, duration) if safety.preflight else None
     failure, status = None, "ok"

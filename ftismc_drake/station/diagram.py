@@ -39,6 +39,7 @@ from ftismc_drake.station.station import (  # noqa: F401
     add_world,
     check_start_within_limits,
     has_torque_limit,
+    hold_torque,
     joint_limits,
     load_arm,
     recorded_force,
@@ -430,7 +431,7 @@ def add_delay_prediction(builder: DiagramBuilder, scenario: Scenario, side: Cont
     n = plant.num_velocities()
     rate = scenario.arm.torque_rate_limit
     predictor = builder.AddNamedSystem("delay_predictor", DelayPredictor(
-        plant, period, n_pred, model_hold_torque(scenario, plant),
+        plant, period, n_pred, hold_torque(scenario, plant),
         np.broadcast_to(np.asarray(rate, dtype=float), (n,)) if rate else None,
         external=station.has_output(TORQUE_EXTERNAL)))
     builder.Connect(station.output(STATE), predictor.GetInputPort("plant_state"))
@@ -512,15 +513,7 @@ def anti_windup_rate(scenario: Scenario, model_plant: MultibodyPlant) -> dict:
         return {}
     n = model_plant.num_velocities()
     return {"anti_windup_rate": tuple(float(v) for v in np.broadcast_to(np.asarray(rate, dtype=float), (n,))),
-            "anti_windup_start": tuple(float(v) for v in model_hold_torque(scenario, model_plant))}
-
-
-def model_hold_torque(scenario: Scenario, model_plant: MultibodyPlant) -> np.ndarray:
-    """The torque the controller's model says holds the arm still at q0 (its gravity torque): the
-    robot's torque before the first command, as the controller's copies of the link see it."""
-    context = model_plant.CreateDefaultContext()
-    model_plant.SetPositions(context, np.asarray(scenario.arm.q0, dtype=float))
-    return -model_plant.CalcGravityGeneralizedForces(context)
+            "anti_windup_start": tuple(float(v) for v in hold_torque(scenario, model_plant))}
 
 
 def make_scenario_controller(controller: Controller, spec: ControllerSpec) -> Diagram:

@@ -269,6 +269,14 @@ def scenario_momentum_observer(scenario: Scenario, plant: MultibodyPlant, task: 
     return MomentumObserver(plant, task, o.gain, period=1.0 / o.rate_hz if o.rate_hz > 0 else 0.0, **options)
 
 
+def hold_torque(scenario: Scenario, plant: MultibodyPlant) -> np.ndarray:
+    """The torque that holds `plant` still at arm.q0 (its gravity torque): what the robot applies
+    before the first command, and, from the controller's model, what its copies of the link see."""
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, np.asarray(scenario.arm.q0, dtype=float))
+    return -plant.CalcGravityGeneralizedForces(context)
+
+
 def read_command_ages(path: str) -> np.ndarray:
     """arm.command_ages: seconds per sample, from a .npy file or text with one number per line."""
     try:
@@ -300,12 +308,9 @@ def add_actuation(builder: DiagramBuilder, scenario: Scenario, plant: MultibodyP
     n = plant.num_velocities()
     rate, period = scenario.arm.torque_rate_limit, 1.0 / scenario.control.rate_hz
     if rate or scenario.arm.command_delay:
-        # The torque that holds the arm still at q0: the rate limit's tau_{-1} and the delay's
-        # first period (a Panda's loop starts from zero torque on top of the robot's own
-        # gravity compensation, which uses the robot's model).
-        context = plant.CreateDefaultContext()
-        plant.SetPositions(context, np.asarray(scenario.arm.q0, dtype=float))
-        hold = -plant.CalcGravityGeneralizedForces(context)
+        # The rate limit's tau_{-1} and the delay's first period (a Panda's loop starts from
+        # zero torque on top of the robot's own gravity compensation, which uses its model).
+        hold = hold_torque(scenario, plant)
     if scenario.arm.command_delay:
         a = scenario.arm
         delay = builder.AddNamedSystem("command_delay", ReplayedCommandDelay(n, period, hold, read_command_ages(a.command_ages))

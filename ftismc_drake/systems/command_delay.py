@@ -20,6 +20,16 @@ import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 
+def checked_link(system: str, n: int, period: float, initial: Sequence[float]) -> np.ndarray:
+    """`initial` as an array, after a link system's one-line checks of its period and initial."""
+    start = np.asarray(initial, dtype=float)
+    if not (math.isfinite(period) and period > 0.0):
+        raise ValueError(f"{system}: period must be > 0 s, got {period}")
+    if start.shape != (n,) or not np.all(np.isfinite(start)):
+        raise ValueError(f"{system}: initial must be {n} finite torques, got {start.tolist()}")
+    return start
+
+
 class CommandDelay(LeafSystem):
     """tau_applied over [t_k, t_k+1) = tau_cmd sampled at t_k (the value held over [t_k-1, t_k));
     with `samples` N, the value held over [t_k-N, t_k-N+1).
@@ -50,11 +60,7 @@ class CommandDelay(LeafSystem):
     def __init__(self, n: int, period: float, initial: Sequence[float], samples: int = 1,
                  late_fraction: float = 0.0, seed: int = 0):
         super().__init__()
-        start = np.asarray(initial, dtype=float)
-        if not (math.isfinite(period) and period > 0.0):
-            raise ValueError(f"CommandDelay: period must be > 0 s, got {period}")
-        if start.shape != (n,) or not np.all(np.isfinite(start)):
-            raise ValueError(f"CommandDelay: initial must be {n} finite torques, got {start.tolist()}")
+        start = checked_link("CommandDelay", n, period, initial)
         if isinstance(samples, bool) or int(samples) != samples or samples < 1:
             raise ValueError(f"CommandDelay: samples must be an integer >= 1, got {samples!r}")
         if not 0.0 <= late_fraction < 1.0 or (late_fraction > 0.0 and samples != 1):
@@ -108,20 +114,17 @@ class ReplayedCommandDelay(LeafSystem):
 
     def __init__(self, n: int, period: float, initial: Sequence[float], ages: Sequence[float], window: int = 32):
         super().__init__()
-        start = np.asarray(initial, dtype=float)
+        start = checked_link("ReplayedCommandDelay", n, period, initial)
         age = np.asarray(ages, dtype=float)
-        if not (math.isfinite(period) and period > 0.0):
-            raise ValueError(f"ReplayedCommandDelay: period must be > 0 s, got {period}")
-        if start.shape != (n,) or not np.all(np.isfinite(start)):
-            raise ValueError(f"ReplayedCommandDelay: initial must be {n} finite torques, got {start.tolist()}")
         if age.ndim != 1 or np.any(age[~np.isnan(age)] < 0.0):
             raise ValueError("ReplayedCommandDelay: ages must be one list of seconds >= 0 (NaN: in time, inf: never)")
         if isinstance(window, bool) or int(window) != window or window < 1:
             raise ValueError(f"ReplayedCommandDelay: window must be an integer >= 1, got {window!r}")
         self.period, self._n, self.window = float(period), n, int(window)
-        # Samples to wait per status: the answer to j is there at tick k when a_j < (k - j) h.
-        self._wait = np.where(np.isnan(age), 1, np.floor(np.where(np.isinf(age), 0.0, age) / self.period) + 1)
-        self._wait[np.isinf(age)] = np.inf
+        # Samples to wait per status: the answer to j is there at tick k when a_j < (k - j) h
+        # (inf stays inf: never).
+        self._wait = np.floor(age / self.period) + 1.0
+        self._wait[np.isnan(age)] = 1.0
         self._input = self.DeclareVectorInputPort("commanded", n)
         self._state = self.DeclareDiscreteState(np.concatenate([np.zeros(self.window * n), start, [-1.0, 0.0]]))
         self.DeclareVectorOutputPort("delayed", n, self._output, {self.discrete_state_ticket(self._state)})

@@ -134,7 +134,7 @@ class DelayPredictor(LeafSystem):
                 n, nq, h = self._n, self._nq, self.period
                 vdot0, minv = lin[:n], lin[n:n + n * n].reshape(n, n)
                 a0, ext0 = lin[n + n * n:2 * n + n * n], lin[2 * n + n * n:3 * n + n * n]
-                a = commands[0] if self._step is None else limit_rate(commands[0], applied, self._step)
+                a = self._next_applied(commands[0], applied)
                 change = a - a0 + (external - ext0 if external is not None else 0.0)
                 v = state[nq:] + h * (vdot0 + minv @ change)
                 output.SetFromVector(np.concatenate([state[:nq] + h * v, v]))  # semi-implicit Euler
@@ -145,17 +145,27 @@ class DelayPredictor(LeafSystem):
                 torque_external: np.ndarray | None = None) -> np.ndarray:
         """[q; v] after len(commands) samples from `state`, the robot applying each command in
         turn through the rate limit from `applied` (the class docstring's step)."""
-        plant, model, h, nq = self._plant, self._model, self.period, self._nq
-        self._applied.GetMutableData().get_mutable_value().SetFromVector(np.zeros(self._n) if torque_external is None else torque_external)
+        external = np.zeros(self._n) if torque_external is None else torque_external
+        h, nq = self.period, self._nq
         x, a = state, applied
         for c in commands:
-            a = c if self._step is None else limit_rate(c, a, self._step)
-            self._actuation.GetMutableData().get_mutable_value().SetFromVector(a)
-            plant.SetPositionsAndVelocities(model, x)
-            v = x[nq:] + h * plant.EvalTimeDerivatives(model).CopyToVector()[nq:]
-            qdot = v if self._qdot_is_v else plant.MapVelocityToQDot(model, v)
+            a = self._next_applied(c, a)
+            v = x[nq:] + h * self._acceleration(x, a, external)
+            qdot = v if self._qdot_is_v else self._plant.MapVelocityToQDot(self._model, v)
             x = np.concatenate([x[:nq] + h * qdot, v])  # semi-implicit Euler
         return x
+
+    def _next_applied(self, command: np.ndarray, applied: np.ndarray) -> np.ndarray:
+        """The torque the robot applies for `command` after `applied`: libfranka's rate limit."""
+        return command if self._step is None else limit_rate(command, applied, self._step)
+
+    def _acceleration(self, state: np.ndarray, torque: np.ndarray, external: np.ndarray) -> np.ndarray:
+        """vdot of the model at [q; v] = `state` under `torque` and `external` (N m); the model's
+        context is left at that state."""
+        self._applied.GetMutableData().get_mutable_value().SetFromVector(external)
+        self._actuation.GetMutableData().get_mutable_value().SetFromVector(torque)
+        self._plant.SetPositionsAndVelocities(self._model, state)
+        return self._plant.EvalTimeDerivatives(self._model).CopyToVector()[self._nq:]
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         n = self._n
@@ -165,14 +175,10 @@ class DelayPredictor(LeafSystem):
             return
         commands, applied = self._in_flight(context)
         # The sample that begins now applies c_(k-N): the limiter's state moves on by it.
-        a = commands[0] if self._step is None else limit_rate(commands[0], applied, self._step)
+        a = self._next_applied(commands[0], applied)
         discrete_state.get_mutable_vector(self._state).SetFromVector(np.concatenate([commands[1:].ravel(), a, [1.0]]))
         if self._ahead:  # the model's step for the next output, at the state this one predicts
             external = self._external.Eval(context) if self._external is not None else np.zeros(self._n)
-            ahead = self._predicted.Eval(context)
-            self._applied.GetMutableData().get_mutable_value().SetFromVector(external)
-            self._actuation.GetMutableData().get_mutable_value().SetFromVector(a)
-            self._plant.SetPositionsAndVelocities(self._model, ahead)
-            vdot0 = self._plant.EvalTimeDerivatives(self._model).CopyToVector()[self._nq:]
+            vdot0 = self._acceleration(self._predicted.Eval(context), a, external)
             minv = np.linalg.inv(self._plant.CalcMassMatrix(self._model))
             discrete_state.get_mutable_vector(self._lin).SetFromVector(np.concatenate([vdot0, minv.ravel(), a, external, [1.0]]))
