@@ -2,7 +2,7 @@
 talking UDP multicast inside a private network namespace (nothing leaves loopback), beside the
 in-process simulation of the same scenario.
 
-    python scripts/robot_latency.py [--scenario panda.yaml] [--controller ftismc_bsp] [--duration 30]
+    python scripts/robot_latency.py [--scenario panda_robot.yaml] [--set YAML] [--controller ftismc_bsp] [--duration 30]
                                     [--command-delay 1] [--pin] [--lockstep] [--out results/robot_latency]
 
 Prints, and writes to OUT/robot_latency.json: serve's latency per cycle (status received ->
@@ -20,6 +20,7 @@ import argparse
 import json
 import os
 import re
+import shlex
 import subprocess
 import sys
 import time
@@ -27,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from command_ages import ages_from_lags  # scripts/, beside this one
 from ftismc_drake.runs.io import write_json
 from ftismc_drake.runs.metrics import rmse_after
 from ftismc_drake.runs.simulate import simulate
@@ -44,8 +46,10 @@ def percentiles(values_s: np.ndarray) -> dict:
 
 
 def two_process_run(scenario: str, controller: str, duration: float, out: Path, timeout: float,
-                    lockstep: bool = False, delay: int = 1, pin: bool = False, prediction: int = 0) -> dict:
+                    lockstep: bool = False, delay: int = 1, pin: bool = False, prediction: int = 0,
+                    overrides: tuple[str, ...] = ()) -> dict:
     py = sys.executable
+    sets = "".join(f" --set {shlex.quote(o)}" for o in overrides)
     # --pin: each process on a core of its own at a real-time priority (SCHED_FIFO), as
     # libfranka's control thread runs (its RealtimeConfig::kEnforce); root only.
     # serve then also polls for its statuses (--spin) on its core.
@@ -55,10 +59,10 @@ def two_process_run(scenario: str, controller: str, duration: float, out: Path, 
 set -e
 ip link set lo up
 ip route add 224.0.0.0/4 dev lo
-{sim_cpu}{py} -m ftismc_drake.cli sim-robot --scenario '{scenario}' --set '{LINK % (delay, prediction)}' --lcm-url '{URL}' --duration {duration} \
+{sim_cpu}{py} -m ftismc_drake.cli sim-robot --scenario '{scenario}' --set '{LINK % (delay, prediction)}'{sets} --lcm-url '{URL}' --duration {duration} \
     --first-timeout 120 --timeout {timeout} {'--lockstep' if lockstep else ''} --out {out}/sim > {out}/sim.out 2> {out}/sim.err &
 sim=$!
-{serve_cpu}{py} -m ftismc_drake.cli serve --controller {controller} --scenario '{scenario}' --set '{LINK % (delay, prediction)}' --lcm-url '{URL}' \
+{serve_cpu}{py} -m ftismc_drake.cli serve --controller {controller} --scenario '{scenario}' --set '{LINK % (delay, prediction)}'{sets} --lcm-url '{URL}' \
     --duration {duration} --first-timeout 120 --timeout {timeout} --command-timeout {timeout} {spin} --out {out}/serve > {out}/serve.out 2> {out}/serve.err \
     || echo "serve exit $?" >> {out}/rc
 wait $sim || echo "sim-robot exit $?" >> {out}/rc
@@ -102,7 +106,7 @@ wait $sim || echo "sim-robot exit $?" >> {out}/rc
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scenario", default=str(ROOT / "ftismc_drake" / "scenarios" / "panda.yaml"))
+    parser.add_argument("--scenario", default=str(ROOT / "ftismc_drake" / "scenarios" / "panda_robot.yaml"))
     parser.add_argument("--controller", default="ftismc_bsp")
     parser.add_argument("--duration", type=float, default=30.0, help="robot time, s")
     parser.add_argument("--timeout", type=float, default=2.0,
@@ -117,18 +121,21 @@ def main(argv: list[str] | None = None) -> int:
                              "its state across the driver's delay (systems/delay_predictor.py); 0 (default), it does not")
     parser.add_argument("--pin", action="store_true",
                         help="sim-robot on CPU 0 and serve on CPU 1, both SCHED_FIFO priority 80 (root), serve --spin")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="YAML",
+                        help="YAML overriding scenario fields of both processes and the in-process runs, "
+                             "e.g. --set '{gains: {switching: {phi: 0.05}}}'")
     parser.add_argument("--out", default="results/robot_latency")
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     load_before = os.getloadavg()
     two = two_process_run(args.scenario, args.controller, args.duration, out, args.timeout, args.lockstep,
-                          args.command_delay, args.pin, args.delay_prediction)
+                          args.command_delay, args.pin, args.delay_prediction, tuple(args.overrides))
     load_between = os.getloadavg()
     rmse_in, in_cpu, status = {}, {}, {}
     # The in-process run of the same scenario, and of the other delay (what the link's model costs).
     for delay in (args.command_delay, 1 - args.command_delay):
-        scenario = load_scenario(args.scenario, [ROBOT, LINK % (delay, min(delay, args.delay_prediction))],
+        scenario = load_scenario(args.scenario, [ROBOT, LINK % (delay, min(delay, args.delay_prediction)), *args.overrides],
                                  duration=args.duration)
         cpu = time.process_time()
         ref = simulate(scenario, args.controller)
@@ -138,11 +145,28 @@ def main(argv: list[str] | None = None) -> int:
         status[delay] = ref.summary["status"]
     after = scenario.metrics.rmse_after
     rmse_two = rmse_after(two.pop("t"), two.pop("e"), after)
+    # The in-process run with this run's own lateness (the command each tick applied, from
+    # sim-robot's record): what is left between it and the two processes is the link itself.
+    replay = {}
+    lags = out / "sim" / "sim_robot.npz"
+    if not args.lockstep and args.command_delay == 1 and lags.is_file():
+        try:
+            ages = ages_from_lags(np.load(lags)["lag"], 1.0 / scenario.control.rate_hz)
+        except SystemExit as error:  # a record of sim-robot before it kept the newest command (9th session)
+            replay = {"replay_skipped": str(error)}
+        else:
+            np.save(out / "ages.npy", ages)
+            scenario = load_scenario(args.scenario, [ROBOT, LINK % (1, args.delay_prediction), *args.overrides,
+                                                     f"arm: {{command_ages: '{out / 'ages.npy'}'}}"], duration=args.duration)
+            ref = simulate(scenario, args.controller)
+            rmse_replay = rmse_after(ref.logs["t"], ref.logs["x"] - ref.logs["x_r"], after)
+            replay = {"rmse_replay_m": [float(v) for v in rmse_replay], "replay_status": ref.summary["status"],
+                      "rmse_ratio_to_replay": [float(a / b) for a, b in zip(rmse_two, rmse_replay)]}
     other = 1 - args.command_delay
     report = {
         "command": "python scripts/robot_latency.py " + " ".join(argv if argv is not None else sys.argv[1:]),
         "scenario": args.scenario, "controller": args.controller, "duration_s": args.duration,
-        "lockstep": args.lockstep, "command_delay": args.command_delay, "pin": args.pin, "delay_prediction": args.delay_prediction,
+        "overrides": args.overrides, "lockstep": args.lockstep, "command_delay": args.command_delay, "pin": args.pin, "delay_prediction": args.delay_prediction,
         "load_average_before": load_before, "load_average_after_two_process": load_between,
         "load_average_end": os.getloadavg(), "cpus": os.cpu_count(),
         **two,
@@ -153,6 +177,7 @@ def main(argv: list[str] | None = None) -> int:
         "in_process_status": status[args.command_delay], "in_process_cpu_s": in_cpu[args.command_delay],
         f"rmse_in_process_command_delay_{other}_m": [float(v) for v in rmse_in[other]],
         f"rmse_ratio_to_command_delay_{other}": [float(a / b) for a, b in zip(rmse_two, rmse_in[other])],
+        **replay,
     }
     write_json(out / "robot_latency.json", report)
     print(json.dumps(report, indent=1))

@@ -100,11 +100,16 @@ def test_replayed_delay_never_applies_a_command_older_than_its_window():
     np.testing.assert_array_equal(long[3:], [held[0], held[0]])
 
 
-def test_replayed_ages_come_from_serve_npz_per_sample(tmp_path):
+def _command_ages_script():
     import importlib.util
     spec = importlib.util.spec_from_file_location("command_ages", "scripts/command_ages.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
+    return module
+
+
+def test_replayed_ages_come_from_serve_npz_per_sample(tmp_path):
+    module = _command_ages_script()
     # two idle cycles at t = 0 (the last is the run's first sample), sample 2 never answered
     ages = module.sample_ages(np.array([0.0, 0.0, 0.001, 0.003]), np.array([9.0, 0.1, 0.2, 0.3]) * 1e-3, H)
     np.testing.assert_array_equal(ages, np.array([0.1e-3, 0.2e-3, np.inf, 0.3e-3]))
@@ -249,3 +254,63 @@ def test_serve_counts_the_samples_it_skipped():
     assert skipped_samples(np.array([0.0, 0.0, 1e-3, 2e-3, 5e-3, 7e-3]), H) == 3
     assert skipped_samples(np.array([0.0, 1e-3, 2e-3]), H) == 0
     assert skipped_samples(np.zeros(0), H) == 0
+
+
+def test_panda_robot_is_panda_with_the_robot_link_and_the_wider_band():
+    """panda_robot.yaml (the robot commands' default) is panda.yaml with exactly three fields
+    changed, so the two files cannot drift apart; the robot commands start from it."""
+    from ftismc_drake.cli import _parser as build_parser
+    from ftismc_drake.cli.common import robot_scenario
+    from ftismc_drake.station.scenario import dump_scenario
+
+    robot = load_scenario("panda_robot.yaml")
+    panda_with_link = load_scenario("panda.yaml", ["{sensing: {force: robot_estimate}, arm: {command_delay: 1}, "
+                                                   "gains: {bsp: {singularity_band: 1.0e-3}}}"])
+    assert dump_scenario(robot).replace("name: panda_robot", "name: panda") == dump_scenario(panda_with_link)
+    served = robot_scenario(build_parser().parse_args(["serve", "--controller", "ftismc_bsp"]))
+    assert (served.name, served.gains.bsp.singularity_band) == ("panda_robot", 1e-3)
+
+
+def test_the_wider_backstepping_band_rides_out_three_samples_of_delay():
+    """ftismc_bsp, three samples of delay (a missed deadline on top of the driver's sample, twice):
+    with panda.yaml's band (1e-5 m) the backstepping's slope near s1 = 0 drives a torque
+    oscillation at the rate limit and the wrist's velocity reflex stops the run (at 0.262 s,
+    the same to the millisecond for q0 offsets of up to 3e-12 rad, docs/robot.md); with
+    panda_robot.yaml's 1e-3 m nothing is rate-limited and the joints stay below 0.09 of their
+    limits (0.0898 for the same offsets)."""
+    limits = np.array([2.175] * 4 + [2.61] * 3)
+    for band, status in ((1e-5, "reflex"), (1e-3, "ok")):
+        run = simulate(load_scenario("panda_robot.yaml", ["arm: {command_delay: 3}", f"gains: {{bsp: {{singularity_band: {band}}}}}"],
+                                     duration=0.6), "ftismc_bsp")
+        tau, v = run.logs["tau"], run.logs["v"]
+        rate_limited = (np.abs(np.diff(tau, axis=1)) > 0.999).mean(axis=1).max()  # 1000 N m/s: 1 N m a sample
+        assert run.summary["status"] == status
+        if status == "reflex":
+            assert run.logs["t"][-1] < 0.4 and rate_limited > 0.5 and (np.abs(v).max(axis=1) / limits).max() > 1.0
+        else:
+            assert run.logs["t"][-1] == pytest.approx(0.6) and rate_limited == 0.0 and (np.abs(v).max(axis=1) / limits).max() < 0.2
+
+
+def test_sim_robot_after_a_missing_answer_applies_the_newest_command_received(tmp_path):
+    """Every status answered inside LCM's callback (each answer kept for the next tick) except
+    sample 10's: tick 11 applies the newest command received, the answer to sample 9 (lag 2),
+    as drake-franka-driver would, and tick 12 the answer to sample 11 again in time. (Before
+    the fix it applied the first command, lag 11: kept answers never became the newest.) The
+    in-process replay of those lags equals the run bit for bit."""
+    s = panda(0.03, 1)
+    lcm = DrakeLcm("memq://")
+    server = Server(s, "ctc")
+
+    def on_status(data):
+        status, _, command = server.answer(data)
+        if round(status.robot_utime / 1000) != 10:
+            lcm.Publish("PANDA_COMMAND", command)
+
+    lcm.Subscribe("PANDA_STATUS", on_status)
+    result = sim_robot(s, LinkConfig("memq://", first_timeout=5.0, timeout=1.0), lcm=lcm)
+    assert result.lag == [-1] + [1] * 10 + [2] + [1] * 18
+    assert (result.commanded, result.late_commands) == (28, 1)
+    np.save(ages := tmp_path / "ages.npy", _command_ages_script().ages_from_lags(np.array(result.lag), H))
+    replay = simulate(panda(0.03, 1, [f"arm: {{command_ages: '{ages}'}}"]), "ctc").logs
+    k = np.searchsorted(replay["t"], np.array(result.t) - 1e-9)
+    np.testing.assert_array_equal(np.array(result.q).T, replay["q"][:, k])

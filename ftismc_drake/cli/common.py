@@ -92,7 +92,7 @@ def check_out(args: argparse.Namespace) -> None:
         raise ConfigError("--out", f"{blocker} on the path of {path} is a file, not a folder")
 
 
-ROBOT_SCENARIO = str(SCENARIOS_DIR / "panda.yaml")
+ROBOT_SCENARIO = str(SCENARIOS_DIR / "panda_robot.yaml")
 # A robot reports its own external-torque estimate, never the person's true force; and
 # drake-franka-driver applies the answer to a status from the next tick (arm.command_delay).
 ROBOT_SENSING = "sensing: {force: robot_estimate}"
@@ -102,7 +102,7 @@ ROBOT_LINK = "arm: {command_delay: 1}"
 def add_link_arguments(parser: argparse.ArgumentParser, first_timeout: float, timeout_help: str) -> None:
     """--scenario, --set and the LCM link's options, shared with `sim-robot`."""
     add_scenario_arguments(parser, mode=False, scenario_help=(
-        "scenario YAML (default: ftismc_drake/scenarios/panda.yaml); sensing.force is robot_estimate "
+        "scenario YAML (default: ftismc_drake/scenarios/panda_robot.yaml, the Panda with the robot link's gains); sensing.force is robot_estimate "
         "unless --set chooses observer, and arm.command_delay 1 (drake-franka-driver's) unless --set gives 0"))
     parser.add_argument("--lcm-url", default="", help="LCM URL (default: LCM's, udpm://239.255.76.67:7667?ttl=0)")
     parser.add_argument("--status-channel", default=STATUS_CHANNEL, help=f"default {STATUS_CHANNEL}, as drake-franka-driver")

@@ -661,7 +661,7 @@ def sim_robot(scenario: Scenario, link: LinkConfig | None = None, duration: floa
             command = lcmt_panda_command.decode(data)
             check_command(command, robot.n)
             if early is not None and command.utime == early:
-                answered = command
+                answered, last_time = command, time.perf_counter()
                 continue
             last, last_time = command, time.perf_counter()
             if command.utime == utime:
@@ -697,7 +697,7 @@ def sim_robot(scenario: Scenario, link: LinkConfig | None = None, duration: floa
     def exchange() -> np.ndarray | None:
         """At each sample, inside the simulator's step (`CommandLink`): this sample's status
         out, paced, and the torque for the period back; None: stop here."""
-        nonlocal started, ended, tick_wall, waiting_for, answered
+        nonlocal started, ended, tick_wall, waiting_for, answered, last
         while not started:  # at t = 0, idle statuses until the first command
             now = pace()
             if now - begin > link.first_timeout:
@@ -730,7 +730,9 @@ def sim_robot(scenario: Scenario, link: LinkConfig | None = None, duration: floa
             if not lockstep:
                 answer = receive(0.0, waiting_for, early=msg.utime)
             if prior is not None:
-                answer = prior
+                # The answer kept from the tick before is the newest command received: a late
+                # tick after this one applies it, not the command before it (the driver's rule).
+                answer = last = prior
             waiting_for = msg.utime
             if robot.context.get_time() >= duration - 0.5 * h:
                 ended = True  # the last status, at the duration: the controller ends on it
