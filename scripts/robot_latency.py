@@ -10,7 +10,9 @@ command published; and the status's age when its command left: the deadline, fro
 publication, so it is the controller's even when sim-robot's own tick takes longer than 1 ms),
 serve's CPU per cycle (to the command, and the whole cycle), the number of 1 ms deadlines missed, sim-robot's counts (ticks answered in time, with an older command, late),
 the tracking RMSE after metrics.rmse_after of both runs and their ratio (against the in-process
-run with the same arm.command_delay, and with the other one), and the load average before and
+run with the same arm.command_delay, with the other one, and with this run's own lateness
+replayed: `arm.command_ages` from sim-robot's record of the command each tick applied,
+OUT/ages.npy), and the load average before and
 after (the machine is shared: the figures depend on it). Linux, root (unshare; --pin: taskset).
 """
 
@@ -152,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.lockstep and args.command_delay == 1 and lags.is_file():
         try:
             ages = ages_from_lags(np.load(lags)["lag"], 1.0 / scenario.control.rate_hz)
-        except SystemExit as error:  # a record of sim-robot before it kept the newest command (9th session)
+        except SystemExit as error:  # lags that go back to an older status: no driver applies those
             replay = {"replay_skipped": str(error)}
         else:
             np.save(out / "ages.npy", ages)
