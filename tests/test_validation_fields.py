@@ -190,6 +190,7 @@ UNCHECKED = {
     "disturbance.enabled": "boolean",
     "control.capture_s0": "boolean",
     "control.anti_windup": "boolean",
+    "control.admittance_anti_windup": "boolean (what it needs is checked: tests/test_stability_study.py)",
     "admittance.index.taper": "boolean",
     "admittance.adaptive.scale_mass": "boolean",
     "admittance.passivity.lag_compensation": "boolean",

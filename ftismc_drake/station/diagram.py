@@ -62,6 +62,7 @@ from ftismc_drake.systems.sensing.external_torque import ExternalTorqueToForce
 from ftismc_drake.systems.sensing.faults import FaultGuard, SensorFault
 from ftismc_drake.systems.sensing.fixed_time_observer import FixedTimeForceObserver
 from ftismc_drake.systems.sensing.momentum_observer import MomentumObserver
+from ftismc_drake.systems.stabilizers.anti_windup import TorqueShortfall
 from ftismc_drake.systems.stabilizers.instability_index import InstabilityIndex
 from ftismc_drake.systems.stabilizers.lag_damping import LagDamping, Servo
 from ftismc_drake.systems.stabilizers.passivity import PassivityController, PortVelocity
@@ -235,13 +236,15 @@ def admittance_filter(scenario: Scenario, sampled: bool = False) -> System:
     eq 10 is discretized exactly under that hold (`AdmittanceFilter`'s period)."""
     adm = scenario.admittance
     period = 1.0 / scenario.control.rate_hz
+    shortfall = scenario.control.admittance_anti_windup
     if adm.stabilizer in ("adaptive", "energy_tank"):
         tank = adm.tank if adm.stabilizer == "energy_tank" else None
-        return VariableAdmittance(adm.mass, adm.damping, adm.stiffness, period, adm.adaptive, tank)
+        return VariableAdmittance(adm.mass, adm.damping, adm.stiffness, period, adm.adaptive, tank, shortfall=shortfall)
     if adm.stabilizer == "lag_damping":
         # The mass held: raising the damping alone is passive (no tank to pay from).
         return VariableAdmittance(adm.mass, adm.damping, adm.stiffness, period,
-                                  dataclasses.replace(adm.adaptive, scale_mass=False), damping_floor=True)
+                                  dataclasses.replace(adm.adaptive, scale_mass=False), damping_floor=True,
+                                  shortfall=shortfall)
     return AdmittanceFilter(adm.mass, adm.damping, adm.stiffness, period if sampled else 0.0)
 
 
@@ -369,6 +372,8 @@ def stabilizer_signals(stabilizer: dict, admittance: System) -> dict:
                 signals["lag_model"] = stabilizer["lag_damping"].GetOutputPort("lag_counts")
             if stabilizer["lag_damping"].HasOutputPort("need"):
                 signals["lag_need"] = stabilizer["lag_damping"].GetOutputPort("need")
+        if "torque_shortfall" in stabilizer:
+            signals["admittance_shortfall"] = stabilizer["torque_shortfall"].GetOutputPort("lost_acceleration")
         return signals
     return {}
 
@@ -418,7 +423,25 @@ def wire_controller_side(builder: DiagramBuilder, scenario: Scenario, side: Cont
                                             side.controller_name)
     side.systems.update(stabilizer)
     builder.Connect(stabilized, admittance.GetInputPort("force"))
+    if scenario.control.admittance_anti_windup:
+        add_admittance_anti_windup(builder, side, station)
     return side
+
+
+def add_admittance_anti_windup(builder: DiagramBuilder, side: ControllerSide, station: StationPorts) -> None:
+    """control.admittance_anti_windup: the shortfall J M^-1 (tau_applied - tau_cmd) of the
+    controller's model (`TorqueShortfall`), from the controller's (held) torque and the torque
+    the station's arm applies, into the variable admittance's acceleration."""
+    spec = side.spec
+    if not side.controller.HasOutputPort(MODEL_TERMS):
+        raise ConfigError("control.admittance_anti_windup", f"needs the controller's {MODEL_TERMS!r} output (J, M of its "
+                          f"model); {side.controller_name!r} has none")
+    shortfall = builder.AddNamedSystem("torque_shortfall", TorqueShortfall(spec.task_dim, spec.num_velocities))
+    builder.Connect(side.controller.GetOutputPort(MODEL_TERMS), shortfall.GetInputPort("model_terms"))
+    builder.Connect(side.controller.GetOutputPort("generalized_force"), shortfall.GetInputPort("commanded"))
+    builder.Connect(station.output(TORQUE_MEASURED), shortfall.GetInputPort("applied"))
+    builder.Connect(shortfall.GetOutputPort("lost_acceleration"), side.admittance.GetInputPort("lost_acceleration"))
+    side.systems["torque_shortfall"] = shortfall
 
 
 def add_delay_prediction(builder: DiagramBuilder, scenario: Scenario, side: ControllerSide,

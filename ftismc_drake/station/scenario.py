@@ -486,6 +486,15 @@ class ControlConfig:
         can give (back-calculation, stabilizers/anti_windup.py; docs/stability.md), with the
         joint torque limits the run is held to. false (the paper): z integrates as if every
         commanded torque were applied, and winds up while the actuators clip.
+    admittance_anti_windup: the admittance's reference is the realizable one (Hanus et al.
+        1987's conditioning; stabilizers/anti_windup.py `TorqueShortfall`): its acceleration
+        less the task acceleration the arm's torque-rate limit and clip took from the command,
+        so the reference follows what the arm could do instead of running away from it
+        (docs/stability.md, sixth session). Replaces anti_windup: e = x - x_r then has the
+        error dynamics of an unlimited loop, and the layer's integral must not count the
+        shortfall again. Needs anti_windup false, mode "discrete" and an
+        admittance.stabilizer with a variable admittance (adaptive, energy_tank, lag_damping).
+        false: eq 10's reference, whatever the arm can follow.
     delay_prediction: samples of command delay the controller predicts across (0: none). With
         N > 0 the laws read the state the arm is predicted to reach N samples on, from the
         controller's model and the commands in flight (through arm.torque_rate_limit), and the
@@ -499,6 +508,7 @@ class ControlConfig:
     continuous_switching: str = "saturation"
     capture_s0: bool = True
     anti_windup: bool = False
+    admittance_anti_windup: bool = False
     delay_prediction: int = 0
 
     def switching_kind(self, configured: str) -> str:
@@ -680,6 +690,14 @@ class Scenario:
             raise ConfigError("control.delay_prediction", f"must be a whole number of samples >= 0, got {p!r}")
         if p and self.control.mode != "discrete":
             raise ConfigError("control.delay_prediction", "needs control.mode: discrete (it predicts over controller samples)")
+        if self.control.admittance_anti_windup:
+            if self.control.anti_windup or self.control.mode != "discrete":
+                raise ConfigError("control.admittance_anti_windup", "needs control.anti_windup: false (the reference "
+                                  "takes the shortfall the layer's integral would count: both count it twice) and "
+                                  "control.mode: discrete")
+            if self.admittance.stabilizer not in ("adaptive", "energy_tank", "lag_damping"):
+                raise ConfigError("control.admittance_anti_windup", f"needs admittance.stabilizer adaptive, energy_tank "
+                                  f"or lag_damping (a variable admittance), got {self.admittance.stabilizer!r}")
         m = self.mismatch
         for name in ("mass_error_percent", "length_error_percent"):
             require_finite(f"mismatch.{name}", getattr(m, name))

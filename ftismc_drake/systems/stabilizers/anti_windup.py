@@ -27,7 +27,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
-from ftismc_drake.systems.task_space import TaskState
+from ftismc_drake.systems.task_space import TaskState, model_terms_size, unpack_model_terms
 from ftismc_drake.systems.torque_rate_limiter import limit_rate
 
 
@@ -85,3 +85,43 @@ class ClippedAcceleration(LeafSystem):
             return
         ts = self._ts.Eval(context)
         output.SetFromVector(ts.J @ np.linalg.solve(ts.M, lost))
+
+
+class TorqueShortfall(LeafSystem):
+    """delta = J M^-1 (tau_applied - tau_cmd): the task acceleration the robot's limits (its
+    rate limiter and clip, as the arm applies them) took from the command, for the admittance's
+    anti-windup (control.admittance_anti_windup; docs/stability.md, sixth session).
+
+    The conditioning technique (Hanus, Kinnaert and Henrotte 1987, "Conditioning technique, a
+    general anti-windup and bumpless transfer method", Automatica 23(6)) replaces a saturated
+    loop's reference by the "realizable" one, the reference under which the controller would have
+    asked for what the actuators gave. Here the reference is the admittance's state, which
+    integrates eq 10's acceleration plus what the limits took (xi'' + delta, delta <= 0 along
+    the command): then e_ddot = xddot - xddot_r = Xi u_cmd + Gamma + Psi - xi''_eq10, the error
+    dynamics of an unlimited loop, so e = x - x_r does not grow while the torque is limited and
+    the ISMC integral needs no anti-windup of its own (it would count delta twice); the arm's
+    own motion under the limited torque is what the reference then follows.
+
+    Input  `model_terms`: the controller model's J, M, ... (task_space.unpack_model_terms layout).
+    Input  `commanded` (n): the controller's torque, N m.  Input `applied` (n): the torque the
+    arm applies (the plant's net actuation), N m.
+    Output `lost_acceleration` (d), m/s^2: zero while nothing is limited.
+    """
+
+    def __init__(self, task_dim: int, num_velocities: int):
+        super().__init__()
+        if task_dim < 1 or num_velocities < task_dim:
+            raise ValueError(f"TorqueShortfall: needs 1 <= task_dim <= num_velocities, got {task_dim}, {num_velocities}")
+        self._d, self._n = task_dim, num_velocities
+        self._terms = self.DeclareVectorInputPort("model_terms", model_terms_size(task_dim, num_velocities))
+        self._cmd = self.DeclareVectorInputPort("commanded", num_velocities)
+        self._applied = self.DeclareVectorInputPort("applied", num_velocities)
+        self.DeclareVectorOutputPort("lost_acceleration", task_dim, self._calc)
+
+    def _calc(self, context: Context, output: BasicVector) -> None:
+        lost = self._applied.Eval(context) - self._cmd.Eval(context)
+        if not np.any(lost):
+            output.SetFromVector(np.zeros(self._d))
+            return
+        terms = unpack_model_terms(self._terms.Eval(context)[:, None], self._d, self._n)
+        output.SetFromVector(terms["J"][0] @ np.linalg.solve(terms["M"][0], lost))

@@ -107,13 +107,16 @@ class VariableAdmittance(LeafSystem):
     Input  `desired`: [x_d; xdot_d; xddot_d] (3d).  Input `force`: f_e (d), N.
     Input  `index`: I_s (1), from `InstabilityIndex`.
     Input  `damping_floor` (1), N s/m, with damping_floor=True: b_req of `LagDamping`.
+    Input  `lost_acceleration` (d), m/s^2, with shortfall=True: delta of `TorqueShortfall`,
+        added to eq 10's xi'' in the state's derivative (the realizable reference: anti_windup.py);
+        the output's xddot_r stays eq 10's.
     Output `reference`: [x_r; xdot_r; xddot_r] (3d), as `AdmittanceFilter`'s.
     Output `gains`: [k_m (d); k_b (d)], kg and N s/m.  Output `tank`: T (1), J (0 without tank).
     Continuous state [xi; xi_dot] (2d), zero; discrete state [k_m (d); k_b (d); T].
     """
 
     def __init__(self, mass, damping, stiffness, period: float, params: AdaptiveParams,
-                 tank: EnergyTankParams | None = None, damping_floor: bool = False):
+                 tank: EnergyTankParams | None = None, damping_floor: bool = False, shortfall: bool = False):
         super().__init__()
         self.mass0, self.damping0, self.stiffness = (np.asarray(a, dtype=float) for a in (mass, damping, stiffness))
         d = self.mass0.size
@@ -133,6 +136,7 @@ class VariableAdmittance(LeafSystem):
         self._force = self.DeclareVectorInputPort("force", d)
         self._index = self.DeclareVectorInputPort("index", 1)
         self._floor = self.DeclareVectorInputPort("damping_floor", 1) if damping_floor else None
+        self._lost = self.DeclareVectorInputPort("lost_acceleration", d) if shortfall else None
         self.DeclareContinuousState(2 * d)
         self._gains = self.DeclareDiscreteState(
             np.concatenate([self.mass0, self.damping0, [tank.initial if tank else 0.0]]))
@@ -155,6 +159,11 @@ class VariableAdmittance(LeafSystem):
 
     def DoCalcTimeDerivatives(self, context: Context, derivatives: ContinuousState) -> None:
         _, xi_dot, xi_ddot = self._accel(context)
+        if self._lost is not None:
+            # Hanus et al. 1987's realizable reference: the state moves as the limited arm could. Not in
+            # the output's xddot_r, which the laws feed forward: through it the shortfall would come
+            # back in the next command (a loop of gain -1 under the clip).
+            xi_ddot = xi_ddot + self._lost.Eval(context)
         derivatives.get_mutable_vector().SetFromVector(np.concatenate([xi_dot, xi_ddot]))
 
     def _reference(self, context: Context, output: BasicVector) -> None:
