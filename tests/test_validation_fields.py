@@ -162,6 +162,7 @@ DOMAINS = {
     "gains.posture.q_posture": FINITE,
     "control.mode": CHOICE,
     "control.rate_hz": POSITIVE,
+    "control.admittance_return_rate": POSITIVE,
     "control.continuous_switching": CHOICE,
     "control.delay_prediction": ("a whole number of samples >= 0", [-1, 1.5, True]),
     "metrics.settling_band": POSITIVE,

@@ -236,15 +236,16 @@ def admittance_filter(scenario: Scenario, sampled: bool = False) -> System:
     eq 10 is discretized exactly under that hold (`AdmittanceFilter`'s period)."""
     adm = scenario.admittance
     period = 1.0 / scenario.control.rate_hz
-    shortfall = scenario.control.admittance_anti_windup
+    # The realizable reference's return rate (0: no shortfall input, eq 10's reference).
+    shortfall = scenario.control.admittance_return_rate if scenario.control.admittance_anti_windup else 0.0
     if adm.stabilizer in ("adaptive", "energy_tank"):
         tank = adm.tank if adm.stabilizer == "energy_tank" else None
-        return VariableAdmittance(adm.mass, adm.damping, adm.stiffness, period, adm.adaptive, tank, shortfall=shortfall)
+        return VariableAdmittance(adm.mass, adm.damping, adm.stiffness, period, adm.adaptive, tank, return_rate=shortfall)
     if adm.stabilizer == "lag_damping":
         # The mass held: raising the damping alone is passive (no tank to pay from).
         return VariableAdmittance(adm.mass, adm.damping, adm.stiffness, period,
                                   dataclasses.replace(adm.adaptive, scale_mass=False), damping_floor=True,
-                                  shortfall=shortfall)
+                                  return_rate=shortfall)
     return AdmittanceFilter(adm.mass, adm.damping, adm.stiffness, period if sampled else 0.0)
 
 

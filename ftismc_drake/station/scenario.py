@@ -487,14 +487,17 @@ class ControlConfig:
         joint torque limits the run is held to. false (the paper): z integrates as if every
         commanded torque were applied, and winds up while the actuators clip.
     admittance_anti_windup: the admittance's reference is the realizable one (Hanus et al.
-        1987's conditioning; stabilizers/anti_windup.py `TorqueShortfall`): its acceleration
-        less the task acceleration the arm's torque-rate limit and clip took from the command,
-        so the reference follows what the arm could do instead of running away from it
-        (docs/stability.md, sixth session). Replaces anti_windup: e = x - x_r then has the
+        1987's conditioning; stabilizers/anti_windup.py `TorqueShortfall`): an offset c added to
+        eq 10's reference takes up the task acceleration the arm's torque-rate limit and clip
+        took from the command, so the reference follows what the arm could do instead of
+        running away from it, and returns to eq 10's (critically damped at
+        admittance_return_rate) once they let go (docs/stability.md, sixth session). Replaces anti_windup: e = x - x_r then has the
         error dynamics of an unlimited loop, and the layer's integral must not count the
         shortfall again. Needs anti_windup false, mode "discrete" and an
         admittance.stabilizer with a variable admittance (adaptive, energy_tank, lag_damping).
         false: eq 10's reference, whatever the arm can follow.
+    admittance_return_rate: w, rad/s (> 0): c'' = delta - 2 w c' - w^2 c, the offset's return
+        to eq 10's reference (20: the Panda's and UR5's ctc servo, docs/arms.md "Gains").
     delay_prediction: samples of command delay the controller predicts across (0: none). With
         N > 0 the laws read the state the arm is predicted to reach N samples on, from the
         controller's model and the commands in flight (through arm.torque_rate_limit), and the
@@ -509,6 +512,7 @@ class ControlConfig:
     capture_s0: bool = True
     anti_windup: bool = False
     admittance_anti_windup: bool = False
+    admittance_return_rate: float = 20.0
     delay_prediction: int = 0
 
     def switching_kind(self, configured: str) -> str:
@@ -690,6 +694,8 @@ class Scenario:
             raise ConfigError("control.delay_prediction", f"must be a whole number of samples >= 0, got {p!r}")
         if p and self.control.mode != "discrete":
             raise ConfigError("control.delay_prediction", "needs control.mode: discrete (it predicts over controller samples)")
+        require_positive("control.admittance_return_rate", self.control.admittance_return_rate)
+        require_finite("control.admittance_return_rate", [self.control.admittance_return_rate])
         if self.control.admittance_anti_windup:
             if self.control.anti_windup or self.control.mode != "discrete":
                 raise ConfigError("control.admittance_anti_windup", "needs control.anti_windup: false (the reference "

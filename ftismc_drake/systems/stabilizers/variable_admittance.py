@@ -107,16 +107,19 @@ class VariableAdmittance(LeafSystem):
     Input  `desired`: [x_d; xdot_d; xddot_d] (3d).  Input `force`: f_e (d), N.
     Input  `index`: I_s (1), from `InstabilityIndex`.
     Input  `damping_floor` (1), N s/m, with damping_floor=True: b_req of `LagDamping`.
-    Input  `lost_acceleration` (d), m/s^2, with shortfall=True: delta of `TorqueShortfall`,
-        added to eq 10's xi'' in the state's derivative (the realizable reference: anti_windup.py);
-        the output's xddot_r stays eq 10's.
+    Input  `lost_acceleration` (d), m/s^2, with `return_rate` w > 0: delta of `TorqueShortfall`.
+        The reference then carries an offset c (the realizable reference: anti_windup.py),
+        c'' = delta - 2 w c' - w^2 c, which takes up what the torque limits took from the command
+        and returns to zero, critically damped at w, once they let go; x_r = x_d + xi + c, with
+        xddot_r = xddot_d + xi'' - 2 w c' - w^2 c (delta not fed forward). xi is eq 10's as before.
     Output `reference`: [x_r; xdot_r; xddot_r] (3d), as `AdmittanceFilter`'s.
     Output `gains`: [k_m (d); k_b (d)], kg and N s/m.  Output `tank`: T (1), J (0 without tank).
-    Continuous state [xi; xi_dot] (2d), zero; discrete state [k_m (d); k_b (d); T].
+    Continuous state [xi; xi_dot] (2d) [; c; c_dot (2d) with return_rate], zero; discrete
+    state [k_m (d); k_b (d); T].
     """
 
     def __init__(self, mass, damping, stiffness, period: float, params: AdaptiveParams,
-                 tank: EnergyTankParams | None = None, damping_floor: bool = False, shortfall: bool = False):
+                 tank: EnergyTankParams | None = None, damping_floor: bool = False, return_rate: float = 0.0):
         super().__init__()
         self.mass0, self.damping0, self.stiffness = (np.asarray(a, dtype=float) for a in (mass, damping, stiffness))
         d = self.mass0.size
@@ -136,8 +139,11 @@ class VariableAdmittance(LeafSystem):
         self._force = self.DeclareVectorInputPort("force", d)
         self._index = self.DeclareVectorInputPort("index", 1)
         self._floor = self.DeclareVectorInputPort("damping_floor", 1) if damping_floor else None
-        self._lost = self.DeclareVectorInputPort("lost_acceleration", d) if shortfall else None
-        self.DeclareContinuousState(2 * d)
+        if not (np.isfinite(return_rate) and return_rate >= 0):
+            raise ValueError(f"VariableAdmittance.return_rate: must be >= 0 rad/s (0: no shortfall input), got {return_rate}")
+        self.return_rate = float(return_rate)
+        self._lost = self.DeclareVectorInputPort("lost_acceleration", d) if return_rate > 0 else None
+        self.DeclareContinuousState(4 * d if self._lost is not None else 2 * d)
         self._gains = self.DeclareDiscreteState(
             np.concatenate([self.mass0, self.damping0, [tank.initial if tank else 0.0]]))
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
@@ -152,29 +158,41 @@ class VariableAdmittance(LeafSystem):
         d = self._d
         x = context.get_continuous_state_vector().CopyToVector()
         g = context.get_discrete_state(self._gains).value()
-        xi, xi_dot = x[:d], x[d:]
+        xi, xi_dot = x[:d], x[d: 2 * d]
         # eq 10 with the held k_m(t_k), k_b(t_k).
         xi_ddot = (self._force.Eval(context) - g[d: 2 * d] * xi_dot - self.stiffness * xi) / g[:d]
         return xi, xi_dot, xi_ddot
 
+    def _offset(self, context: Context) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(c, c_dot, the return's acceleration -2 w c_dot - w^2 c), the realizable reference's offset."""
+        d, w = self._d, self.return_rate
+        x = context.get_continuous_state_vector().CopyToVector()
+        c, c_dot = x[2 * d: 3 * d], x[3 * d:]
+        return c, c_dot, -2.0 * w * c_dot - w * w * c
+
     def DoCalcTimeDerivatives(self, context: Context, derivatives: ContinuousState) -> None:
         _, xi_dot, xi_ddot = self._accel(context)
+        rates = [xi_dot, xi_ddot]
         if self._lost is not None:
-            # Hanus et al. 1987's realizable reference: the state moves as the limited arm could. Not in
-            # the output's xddot_r, which the laws feed forward: through it the shortfall would come
+            # Hanus et al. 1987's realizable reference: the offset moves as the limited arm could. delta is
+            # not in the output's xddot_r, which the laws feed forward: through it the shortfall would come
             # back in the next command (a loop of gain -1 under the clip).
-            xi_ddot = xi_ddot + self._lost.Eval(context)
-        derivatives.get_mutable_vector().SetFromVector(np.concatenate([xi_dot, xi_ddot]))
+            _, c_dot, back = self._offset(context)
+            rates += [c_dot, back + self._lost.Eval(context)]
+        derivatives.get_mutable_vector().SetFromVector(np.concatenate(rates))
 
     def _reference(self, context: Context, output: BasicVector) -> None:
         xi, xi_dot, xi_ddot = self._accel(context)
+        if self._lost is not None:
+            c, c_dot, back = self._offset(context)
+            xi, xi_dot, xi_ddot = xi + c, xi_dot + c_dot, xi_ddot + back
         output.SetFromVector(self._desired.Eval(context) + np.concatenate([xi, xi_dot, xi_ddot]))
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         d = self._d
         g = context.get_discrete_state(self._gains).value()
         mass, damping, tank = g[:d], g[d: 2 * d], g[2 * d]
-        xi_dot = context.get_continuous_state_vector().CopyToVector()[d:]
+        xi_dot = context.get_continuous_state_vector().CopyToVector()[d: 2 * d]
         floor = float(self._floor.Eval(context)[0]) if self._floor is not None else 0.0
         damping = adapt_damping(damping, self.damping0, float(self._index.Eval(context)[0]), self.period, self.params,
                                 floor)
