@@ -56,23 +56,51 @@ def test_torque_shortfall_is_j_minv_of_what_the_limits_took_from_the_command():
         TorqueShortfall(3, 2)
 
 
-def test_variable_admittance_state_takes_the_shortfall_and_its_output_does_not():
+def test_variable_admittance_offset_takes_the_shortfall_and_eq10_does_not():
     # Hand-worked, one axis: k_m = 5 kg, k_b = 20 N s/m, k_k = 100 N/m, f = 10 N, xi = 0.01 m,
-    # xi_dot = 0.2 m/s: eq 10 gives xi'' = (10 - 4 - 1) / 5 = 1 m/s^2; a shortfall of -3 m/s^2 makes
-    # the state's -2 m/s^2, while the reference's xddot_r stays eq 10's 1 m/s^2.
-    for shortfall, state_accel in ((True, -2.0), (False, 1.0)):
-        adm = VariableAdmittance([5.0], [20.0], [100.0], 1e-3, AdaptiveParams(), shortfall=shortfall)
-        assert adm.HasInputPort("lost_acceleration") == shortfall
+    # xi_dot = 0.2 m/s: eq 10 gives xi'' = (10 - 4 - 1) / 5 = 1 m/s^2, with or without the offset.
+    # The offset at w = 20 rad/s, c = 3 mm, c' = -0.1 m/s, delta = -3 m/s^2:
+    # c'' = -3 - 2 (20)(-0.1) - 400 (0.003) = -0.2 m/s^2; the reference is x_r = 13 mm,
+    # xdot_r = 0.1 m/s and xddot_r = 1 + 4 - 1.2 = 3.8 m/s^2 (delta not fed forward).
+    for rate, state, derivatives, reference in (
+            (20.0, [0.01, 0.2, 0.003, -0.1], [0.2, 1.0, -0.1, -0.2], [0.013, 0.1, 3.8]),
+            (0.0, [0.01, 0.2], [0.2, 1.0], [0.01, 0.2, 1.0])):
+        adm = VariableAdmittance([5.0], [20.0], [100.0], 1e-3, AdaptiveParams(), return_rate=rate)
+        assert adm.HasInputPort("lost_acceleration") == (rate > 0)
         ctx = adm.CreateDefaultContext()
+        assert ctx.num_continuous_states() == len(state)
         adm.GetInputPort("desired").FixValue(ctx, np.zeros(3))
         adm.GetInputPort("force").FixValue(ctx, [10.0])
         adm.GetInputPort("index").FixValue(ctx, [0.0])
-        if shortfall:
+        if rate:
             adm.GetInputPort("lost_acceleration").FixValue(ctx, [-3.0])
-        ctx.SetContinuousState([0.01, 0.2])
-        derivatives = adm.EvalTimeDerivatives(ctx).CopyToVector()
-        np.testing.assert_allclose(derivatives, [0.2, state_accel], rtol=1e-15)
-        np.testing.assert_allclose(adm.GetOutputPort("reference").Eval(ctx), [0.01, 0.2, 1.0], rtol=1e-15)
+        ctx.SetContinuousState(state)
+        np.testing.assert_allclose(adm.EvalTimeDerivatives(ctx).CopyToVector(), derivatives, rtol=1e-14, atol=1e-15)
+        np.testing.assert_allclose(adm.GetOutputPort("reference").Eval(ctx), reference, rtol=1e-14)
+    with pytest.raises(ValueError, match="return_rate"):
+        VariableAdmittance([5.0], [20.0], [100.0], 1e-3, AdaptiveParams(), return_rate=-1.0)
+
+
+@pytest.mark.parametrize("c0,delta", [(0.003, 0.0), (0.0, -3.0)])
+def test_offset_returns_critically_damped_in_closed_form(c0, delta):
+    # c'' = delta - 2 w c' - w^2 c from (c0, 0): c(t) = delta / w^2 + (c0 - delta / w^2)(1 + w t) e^(-w t),
+    # the admittance itself at rest (no force): after 0.1 s at w = 20 rad/s, (1 + 2) e^-2 of the way left.
+    from pydrake.systems.analysis import Simulator
+
+    w, t = 20.0, 0.1
+    adm = VariableAdmittance([5.0], [20.0], [100.0], 1e-3, AdaptiveParams(), return_rate=w)
+    sim = Simulator(adm)
+    ctx = sim.get_mutable_context()
+    for name, value in (("desired", np.zeros(3)), ("force", [0.0]), ("index", [0.0]), ("lost_acceleration", [delta])):
+        adm.GetInputPort(name).FixValue(ctx, value)
+    ctx.SetContinuousState([0.0, 0.0, c0, 0.0])
+    sim.get_mutable_integrator().set_target_accuracy(1e-10)
+    sim.AdvanceTo(t)
+    rest = delta / w ** 2
+    expected = rest + (c0 - rest) * (1 + w * t) * np.exp(-w * t)
+    got = adm.GetOutputPort("reference").Eval(ctx)[0]
+    assert got == pytest.approx(expected, rel=1e-6)
+    assert abs(got - rest) < abs(c0 - rest)  # on its way back (or to the shortfall's rest)
 
 
 @pytest.mark.parametrize("extra,message", [
@@ -99,6 +127,7 @@ def test_admittance_anti_windup_is_wired_and_logged_only_when_on():
     assert "torque_shortfall" in names(on) and "torque_shortfall" not in names(off)
     assert set(on.log_layout) - set(off.log_layout) == {"admittance_shortfall"}
     assert on.diagram.GetSubsystemByName("admittance").HasInputPort("lost_acceleration")
+    assert on.diagram.GetSubsystemByName("admittance").return_rate == 20.0
     assert not off.diagram.GetSubsystemByName("admittance").HasInputPort("lost_acceleration")
     # The layer's own anti-windup is not built with it (it would count the shortfall twice).
     assert not any(s.get_name() == "clipped_acceleration" for s in on.controller.GetSystems())
