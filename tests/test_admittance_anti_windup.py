@@ -166,3 +166,38 @@ def test_logged_shortfall_is_j_minv_of_the_logged_applied_less_commanded_torque(
     for k in ks:
         expected = drake_j_minv(plant, scenario.arm.ee_frame, logs["q"][:, k], logs["tau"][:, k] - logs["tau_cmd"][:, k])
         np.testing.assert_allclose(logs["admittance_shortfall"][:, k], expected, rtol=1e-7, atol=1e-10)
+
+
+def test_sensor_lag_is_the_sampled_low_pass_group_delay_plus_half_a_hold():
+    from scipy.signal import group_delay
+
+    from ftismc_drake.systems.stabilizers.lag_damping import sensor_lag
+
+    # Hand-worked at 30 Hz, 1 kHz: a = exp(-0.1885) = 0.82820, h / (1 - a) = 5.8209 ms, + 0.5 ms.
+    assert sensor_lag(30.0, 1000.0) == pytest.approx(6.3209e-3, abs=1e-7)
+    # scipy's group delay of (1 - a) z^-1 / (1 - a z^-1) near omega = 0, in samples, is 1 / (1 - a).
+    a = np.exp(-2 * np.pi * 30.0 / 1000.0)
+    _, gd = group_delay(([0.0, 1.0 - a], [1.0, -a]), w=[1e-4])
+    assert sensor_lag(30.0, 1000.0) == pytest.approx((gd[0] + 0.5) * 1e-3, rel=1e-6)
+    assert sensor_lag(100.0, 1000.0) < sensor_lag(30.0, 1000.0)  # a faster filter lags less
+
+
+def test_sensor_lag_reaches_lag_damping_only_with_a_sensor_and_the_option():
+    from ftismc_drake.station.diagram import read_lag
+    from ftismc_drake.systems.stabilizers.lag_damping import sensor_lag
+
+    base = apply_overrides(load_scenario("ur5.yaml"), "{admittance: {stabilizer: lag_damping}, sensing: {force: sensor, "
+                          "sensor: {noise_std: [0.2, 0.2, 0.2], bias: [0.0, 0.0, 0.0]}}}")
+    on = apply_overrides(base, "{admittance: {lag_damping: {sensor_lag: true}}}")
+    s = on.sensing.sensor
+    assert read_lag(on, True) == sensor_lag(s.cutoff_hz, s.rate_hz) and read_lag(on, True) > 0.006
+    assert read_lag(base, True) == 0.0  # off: a sensor's force counts as unlagged, as before
+    assert read_lag(on) == 0.0           # the passivity observer's lag is not this option's
+    assert read_lag(apply_overrides(on, "{sensing: {force: truth}}"), True) == 0.0
+    observer = apply_overrides(on, "{sensing: {force: observer}}")
+    assert read_lag(observer, True) == 1.0 / min(observer.sensing.observer.gain)  # the observer's, unchanged
+    # Beside a contact observer (1/K_O = 20 ms), the larger lag.
+    contact = apply_overrides(on, "{admittance: {lag_damping: {contact_observer: true}}}")
+    assert read_lag(contact, True) == 1.0 / min(contact.sensing.observer.gain)
+    built = build_diagram(apply_overrides(on, "{admittance: {lag_damping: {model_gate: true}}}"), "ismc_bsp")
+    assert "lag_model" in built.log_layout  # the gate now has a lag to count

@@ -64,7 +64,7 @@ from ftismc_drake.systems.sensing.fixed_time_observer import FixedTimeForceObser
 from ftismc_drake.systems.sensing.momentum_observer import MomentumObserver
 from ftismc_drake.systems.stabilizers.anti_windup import TorqueShortfall
 from ftismc_drake.systems.stabilizers.instability_index import InstabilityIndex
-from ftismc_drake.systems.stabilizers.lag_damping import LagDamping, Servo
+from ftismc_drake.systems.stabilizers.lag_damping import LagDamping, Servo, sensor_lag
 from ftismc_drake.systems.stabilizers.passivity import PassivityController, PortVelocity
 from ftismc_drake.systems.stabilizers.variable_admittance import VariableAdmittance
 from ftismc_drake.systems.task_space import TaskKinematics, TaskSelection
@@ -351,12 +351,16 @@ def read_lag(scenario: Scenario, always: bool = False) -> float:
     """The first-order lag (s) of the force read behind the true force that the stabilizer
     counts: 1 / K_O for the momentum observer (one gain on every joint: the lag of the task
     force is the joints' lag), for the passivity observer only with passivity.lag_compensation
-    (or `always`); else 0."""
+    (or `always`); with lag_damping.sensor_lag and `always`, the F/T sensor's own lag (the larger
+    of the two beside a contact observer); else 0."""
     s, p = scenario.sensing, scenario.admittance.passivity
-    contact = scenario.admittance.stabilizer == "lag_damping" and scenario.admittance.lag_damping.contact_observer
+    lag_damping = scenario.admittance.stabilizer == "lag_damping"
+    sensor = (sensor_lag(s.sensor.cutoff_hz, s.sensor.rate_hz)
+              if always and lag_damping and scenario.admittance.lag_damping.sensor_lag and s.force == "sensor" else 0.0)
+    contact = lag_damping and scenario.admittance.lag_damping.contact_observer
     if not ((always or p.lag_compensation) and (s.force == "observer" or contact)):
-        return 0.0
-    return 1.0 / float(np.min(s.observer.gain))  # the slowest joint's lag
+        return sensor
+    return max(sensor, 1.0 / float(np.min(s.observer.gain)))  # the slowest joint's lag
 
 
 def stabilizer_signals(stabilizer: dict, admittance: System) -> dict:

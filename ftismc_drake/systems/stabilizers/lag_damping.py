@@ -101,6 +101,9 @@ class LagDampingParams:
     need_energy: E_on, J (>= 0): the port's observed energy below -E_on is a sign of need.
     model_gate: the lag term gamma tau_l K_hat counts only while the coupled linear model (module
         docstring) is unstable at K_hat; false (the default): always.
+    sensor_lag: with sensing.force "sensor", tau_l is the F/T sensor's own lag (`sensor_lag`:
+        its sampled low-pass and hold), so the lag term and the model gate count it as they count
+        the observer's; false (the default): a sensor's force counts as unlagged (tau_l = 0).
     """
 
     safety_factor: float = 2.0
@@ -114,6 +117,7 @@ class LagDampingParams:
     need_torque: float = 0.9
     need_energy: float = 0.001
     model_gate: bool = False
+    sensor_lag: bool = False
 
     def validate(self, prefix: str) -> None:
         require_positive(f"{prefix}.safety_factor", self.safety_factor)
@@ -129,6 +133,15 @@ class LagDampingParams:
             raise ConfigError(f"{prefix}.need_torque", f"must be in (0, 1] (a share of the torque limit), "
                                                        f"got {self.need_torque}")
         require_nonnegative(f"{prefix}.need_energy", self.need_energy)
+
+
+def sensor_lag(cutoff_hz: float, rate_hz: float) -> float:
+    """The F/T sensor's lag behind the true force at low frequency, s: y[k+1] = a y[k] + (1 - a) u[k]
+    (force_sensor.py, a = exp(-2 pi f_c h)) has the group delay h / (1 - a) as omega -> 0 (one
+    sample of the recursion plus a h / (1 - a) of its pole), and the hold of its output h / 2 more."""
+    h = 1.0 / rate_hz
+    a = np.exp(-2.0 * np.pi * cutoff_hz * h)
+    return float(h / (1.0 - a) + 0.5 * h)
 
 
 def stiffness_step(num: float, den: float, force: np.ndarray, previous: np.ndarray, velocity: np.ndarray,
