@@ -95,12 +95,13 @@ class TorqueShortfall(LeafSystem):
     The conditioning technique (Hanus, Kinnaert and Henrotte 1987, "Conditioning technique, a
     general anti-windup and bumpless transfer method", Automatica 23(6)) replaces a saturated
     loop's reference by the "realizable" one, the reference under which the controller would have
-    asked for what the actuators gave. Here the reference is the admittance's state, which
-    integrates eq 10's acceleration plus what the limits took (xi'' + delta, delta <= 0 along
-    the command): then e_ddot = xddot - xddot_r = Xi u_cmd + Gamma + Psi - xi''_eq10, the error
-    dynamics of an unlimited loop, so e = x - x_r does not grow while the torque is limited and
-    the ISMC integral needs no anti-windup of its own (it would count delta twice); the arm's
-    own motion under the limited torque is what the reference then follows.
+    asked for what the actuators gave. Here an offset c of the admittance's reference takes up
+    what the limits took, c'' = delta - 2 w c' - w^2 c (variable_admittance.py), while the
+    reference's xddot_r, which the laws feed forward, leaves delta out: then e_ddot = xddot -
+    (xddot_r + delta) = Xi u_cmd + Gamma + Psi - xddot_r, the error dynamics of an unlimited loop,
+    so e = x - x_r does not grow while the torque is limited and the ISMC integral needs no
+    anti-windup of its own (it would count delta twice); the arm's own motion under the limited
+    torque is what the reference then follows, and c returns to zero once the limits let go.
 
     Input  `model_terms`: the controller model's J, M, ... (task_space.unpack_model_terms layout).
     Input  `commanded` (n): the controller's torque, N m.  Input `applied` (n): the torque the
