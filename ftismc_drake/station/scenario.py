@@ -486,6 +486,18 @@ class ControlConfig:
         can give (back-calculation, stabilizers/anti_windup.py; docs/stability.md), with the
         joint torque limits the run is held to. false (the paper): z integrates as if every
         commanded torque were applied, and winds up while the actuators clip.
+    admittance_anti_windup: the admittance's reference is the realizable one (Hanus et al.
+        1987's conditioning; stabilizers/anti_windup.py `TorqueShortfall`): an offset c added to
+        eq 10's reference takes up the task acceleration the arm's torque-rate limit and clip
+        took from the command, so the reference follows what the arm could do instead of
+        running away from it, and returns to eq 10's (critically damped at
+        admittance_return_rate) once they let go (docs/stability.md, sixth session). Replaces anti_windup: e = x - x_r then has the
+        error dynamics of an unlimited loop, and the layer's integral must not count the
+        shortfall again. Needs anti_windup false, mode "discrete" and an
+        admittance.stabilizer with a variable admittance (adaptive, energy_tank, lag_damping).
+        false: eq 10's reference, whatever the arm can follow.
+    admittance_return_rate: w, rad/s (> 0): c'' = delta - 2 w c' - w^2 c, the offset's return
+        to eq 10's reference (20: the Panda's and UR5's ctc servo, docs/arms.md "Gains").
     delay_prediction: samples of command delay the controller predicts across (0: none). With
         N > 0 the laws read the state the arm is predicted to reach N samples on, from the
         controller's model and the commands in flight (through arm.torque_rate_limit), and the
@@ -499,6 +511,8 @@ class ControlConfig:
     continuous_switching: str = "saturation"
     capture_s0: bool = True
     anti_windup: bool = False
+    admittance_anti_windup: bool = False
+    admittance_return_rate: float = 20.0
     delay_prediction: int = 0
 
     def switching_kind(self, configured: str) -> str:
@@ -680,6 +694,16 @@ class Scenario:
             raise ConfigError("control.delay_prediction", f"must be a whole number of samples >= 0, got {p!r}")
         if p and self.control.mode != "discrete":
             raise ConfigError("control.delay_prediction", "needs control.mode: discrete (it predicts over controller samples)")
+        require_positive("control.admittance_return_rate", self.control.admittance_return_rate)
+        require_finite("control.admittance_return_rate", [self.control.admittance_return_rate])
+        if self.control.admittance_anti_windup:
+            if self.control.anti_windup or self.control.mode != "discrete":
+                raise ConfigError("control.admittance_anti_windup", "needs control.anti_windup: false (the reference "
+                                  "takes the shortfall the layer's integral would count: both count it twice) and "
+                                  "control.mode: discrete")
+            if self.admittance.stabilizer not in ("adaptive", "energy_tank", "lag_damping"):
+                raise ConfigError("control.admittance_anti_windup", f"needs admittance.stabilizer adaptive, energy_tank "
+                                  f"or lag_damping (a variable admittance), got {self.admittance.stabilizer!r}")
         m = self.mismatch
         for name in ("mass_error_percent", "length_error_percent"):
             require_finite(f"mismatch.{name}", getattr(m, name))
