@@ -72,6 +72,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
+from ftismc_drake.systems.sensing.force_sensor import low_pass_pole
 from ftismc_drake.systems.stabilizers.passivity import observed_energy
 from ftismc_drake.util.validation import ConfigError, require_nonnegative, require_positive
 
@@ -140,7 +141,7 @@ def sensor_lag(cutoff_hz: float, rate_hz: float) -> float:
     (force_sensor.py, a = exp(-2 pi f_c h)) has the group delay h / (1 - a) as omega -> 0 (one
     sample of the recursion plus a h / (1 - a) of its pole), and the hold of its output h / 2 more."""
     h = 1.0 / rate_hz
-    a = np.exp(-2.0 * np.pi * cutoff_hz * h)
+    a = low_pass_pole(cutoff_hz, h)
     return float(h / (1.0 - a) + 0.5 * h)
 
 
