@@ -13,7 +13,17 @@ increments against the port's velocity, with exponential forgetting (time consta
     N_k = lambda N_{k-1} - (f_k - f_{k-1}) . v_k,   D_k = lambda D_{k-1} + h |v_k|^2,
     K_hat_k = max(0, N_k / D_k),                      lambda = exp(-h / T_f)
 
-(f_dot = -K_h v for a spring, so N / D is K_h), and the damping the admittance needs is
+(f_dot = -K_h v for a spring, so N / D is K_h). With `estimate_drift` the regression has an
+intercept per axis, f_k - f_{k-1} = -K h v_k + c (weighted least squares with a constant
+regressor and exponential forgetting, as in Astrom and Wittenmark, "Adaptive Control", 1995), so K_hat is the ratio of
+the weighted covariances of the increments and the velocity:
+
+    K_hat_k = max(0, (N_k + S_df . S_v / S_1) / (D_k - h |S_v|^2 / S_1)),
+    S_1 = lambda S_1 + 1,  S_df = lambda S_df + (f_k - f_{k-1}),  S_v = lambda S_v + v_k.
+
+A hand whose grip tightens (or whose goal moves) while the arm yields adds increments that grow
+with the motion but are not its spring; through zero they cancel the spring's (N falls while
+the grip ramps in), with an intercept they are the slowly varying c. The damping the admittance needs is
 b_req = gamma tau_l K_hat, gamma the safety factor. Only the lag's share: with tau_l = 0 (the
 true force, a sensor) b_req is zero and the admittance keeps its own damping.
 
@@ -105,6 +115,10 @@ class LagDampingParams:
     sensor_lag: with sensing.force "sensor", tau_l is the F/T sensor's own lag (`sensor_lag`:
         its sampled low-pass and hold), so the lag term and the model gate count it as they count
         the observer's; false (the default): a sensor's force counts as unlagged (tau_l = 0).
+    estimate_drift: the stiffness is the slope of a regression with an intercept per axis (the
+        force's increments that the hand's own motion of its goal and grip adds, module
+        docstring), so a grip that tightens while the arm yields does not hide the spring; false
+        (the default): the slope through zero.
     """
 
     safety_factor: float = 2.0
@@ -119,6 +133,7 @@ class LagDampingParams:
     need_energy: float = 0.001
     model_gate: bool = False
     sensor_lag: bool = False
+    estimate_drift: bool = False
 
     def validate(self, prefix: str) -> None:
         require_positive(f"{prefix}.safety_factor", self.safety_factor)
@@ -146,13 +161,26 @@ def sensor_lag(cutoff_hz: float, rate_hz: float) -> float:
 
 
 def stiffness_step(num: float, den: float, force: np.ndarray, previous: np.ndarray, velocity: np.ndarray,
-                   period: float, params: LagDampingParams) -> tuple[float, float, float]:
-    """(N_k, D_k, K_hat_k) of the module docstring after one sample."""
+                   period: float, params: LagDampingParams,
+                   sums: np.ndarray | None = None) -> tuple[float, float, float]:
+    """(N_k, D_k, K_hat_k) of the module docstring after one sample. With `sums` ([S_1; S_df (d);
+    S_v (d)], updated in place) the slope is that of the regression with an intercept per axis
+    (params.estimate_drift): N and D with the weighted means taken out."""
     keep = float(np.exp(-period / params.forgetting_time))
-    num = keep * num - float((force - previous) @ velocity)
+    increment = force - previous
+    num = keep * num - float(increment @ velocity)
     den = keep * den + period * float(velocity @ velocity)
     floor = params.forgetting_time * params.min_speed ** 2
-    return num, den, max(0.0, num / max(den, floor))
+    if sums is None:
+        return num, den, max(0.0, num / max(den, floor))
+    d = velocity.size
+    sums *= keep
+    sums += np.concatenate([[1.0], increment, velocity])
+    weight, s_df, s_v = sums[0], sums[1: 1 + d], sums[1 + d:]
+    # Weighted least squares of df = -K h v + c (c per axis): the covariances of df and v.
+    centred_num = num + float(s_df @ s_v) / weight
+    centred_den = den - period * float(s_v @ s_v) / weight
+    return num, den, max(0.0, centred_num / max(centred_den, floor))
 
 
 @dataclass(frozen=True)
@@ -248,7 +276,8 @@ class LagDamping(LeafSystem):
                 raise ValueError(f"LagDamping.{name}: must be > 0 on every joint, got {list(limit)}")
         self._force = self.DeclareVectorInputPort("force", d)
         self._velocity = self.DeclareVectorInputPort("velocity", d)
-        self._state = self.DeclareDiscreteState(self._gate_index + (1 if self._gate else 0))
+        self._drift_index = self._gate_index + (1 if self._gate else 0)
+        self._state = self.DeclareDiscreteState(self._drift_index + (1 + 2 * d if params.estimate_drift else 0))
         if self._need:
             n = self._limit.size
             if n and num_positions is None:
@@ -286,7 +315,8 @@ class LagDamping(LeafSystem):
         x = context.get_discrete_state(self._state).value()
         force, velocity = self._force.Eval(context), self._velocity.Eval(context)
         previous = x[3: 3 + d]
-        num, den, k = stiffness_step(x[0], x[1], force, previous, velocity, self.period, self.params)
+        sums = x[self._drift_index: self._drift_index + 1 + 2 * d].copy() if self.params.estimate_drift else None
+        num, den, k = stiffness_step(x[0], x[1], force, previous, velocity, self.period, self.params, sums)
         state = [[num, den, k], force]
         if self._need:
             energy = observed_energy(x[3 + d], force, velocity, self.period, self.lag, previous)
@@ -296,4 +326,6 @@ class LagDamping(LeafSystem):
             state.append([energy, 1.0 if any(signs) else 0.0])
         if self._gate:
             state.append([1.0 if self.model_unstable(k) else 0.0])
+        if sums is not None:
+            state.append(sums)
         discrete_state.set_value(self._state, np.concatenate(state))
