@@ -30,7 +30,7 @@ def test_drift_estimate_is_numpys_weighted_least_squares_with_an_intercept_per_a
     # df_ik = -K h v_ik + c_i + noise over 60 samples of two axes, weights lambda^(n-1-k):
     # the unknowns [K, c_1, c_2] from np.linalg.lstsq on the square-root-weighted rows.
     rng = np.random.default_rng(7)
-    params = LagDampingParams(forgetting_time=0.05, min_speed=1e-6)
+    params = LagDampingParams(forgetting_time=0.05, min_speed=1e-6, drift_min_speed=1e-6)
     n, d = 60, 2
     v = rng.normal(0.0, 0.3, (n, d)) + np.array([0.2, -0.1])
     df = -2500.0 * H * v + np.array([0.04, -0.02]) + rng.normal(0.0, 0.05, (n, d))
@@ -55,7 +55,7 @@ def test_a_goal_moving_with_the_arm_hides_the_spring_through_zero_and_not_with_t
     # -> K (A^2 / 2) / (u^2 + A^2 / 2) = K / 3 for u = A (whole periods, no forgetting to speak
     # of); with the intercept c = K u h the slope is K.
     k_h, u, a, w = 4000.0, 0.2, 0.2, 2 * math.pi * 10.0
-    params = LagDampingParams(forgetting_time=1e6, min_speed=1e-6)  # lambda = 1 - 1e-9: plain sums
+    params = LagDampingParams(forgetting_time=1e6, min_speed=1e-6, drift_min_speed=1e-6)  # lambda = 1 - 1e-9: plain sums
     t = np.arange(1000) * H  # ten periods
     v = (u + a * np.sin(w * t))[:, None]
     df = k_h * u * H - k_h * H * v
@@ -129,3 +129,18 @@ def test_ur5_light_admittance_under_a_stiff_grip_gives_energy_back_through_zero_
         margins[drift] = (certificate["passivity_margin_J"], certificate["holds"], t[np.argmax(k_hat > 1000.0)])
     assert margins["false"][0] < -0.05 and not margins["false"][1] and margins["false"][2] > 0.645
     assert margins["true"][0] >= -1e-3 and margins["true"][1] and 0.5 < margins["true"][2] < 0.64
+
+
+@pytest.mark.parametrize("share", [0.9, 1.1])
+def test_drift_min_speed_floors_the_centred_denominator_on_both_sides_of_its_boundary(share):
+    # Two samples of a spring (df = -K h v) at speeds a, b, weights lambda and 1: the centred D is
+    # h lambda (a - b)^2 / (1 + lambda), the floor T_f v_c^2, so the boundary is
+    # |a - b| = v_c sqrt(T_f (1 + lambda) / (h lambda)). Above it K_hat is K; below, K times
+    # D / floor = share^2.
+    k_h, v_c, t_f = 3000.0, 0.1, 0.05
+    params = LagDampingParams(forgetting_time=t_f, min_speed=1e-6, drift_min_speed=v_c)
+    keep = math.exp(-H / t_f)
+    gap = share * v_c * math.sqrt(t_f * (1 + keep) / (H * keep))
+    v = np.array([[0.2], [0.2 + gap]])
+    k = run_estimate(-k_h * H * v, v, params, drift=True)
+    assert k == pytest.approx(k_h * (share ** 2 if share < 1 else 1.0), rel=1e-9)

@@ -101,6 +101,7 @@ DOMAINS = {
     "admittance.lag_damping.forgetting_time": POSITIVE,
     "admittance.lag_damping.min_speed": POSITIVE,
     "admittance.lag_damping.max_damping": POSITIVE,
+    "admittance.lag_damping.drift_min_speed": POSITIVE,
     "admittance.lag_damping.damping_ratio": NONNEGATIVE,
     "admittance.lag_damping.need_damping_ratio": NONNEGATIVE,
     "admittance.lag_damping.need_joint_speed": ("0 <= x <= 1 (0: off)", [-1e-3, 1.5, NAN, INF]),

@@ -18,12 +18,13 @@ intercept per axis, f_k - f_{k-1} = -K h v_k + c (weighted least squares with a 
 regressor and exponential forgetting, as in Astrom and Wittenmark, "Adaptive Control", 1995), so K_hat is the ratio of
 the weighted covariances of the increments and the velocity:
 
-    K_hat_k = max(0, (N_k + S_df . S_v / S_1) / (D_k - h |S_v|^2 / S_1)),
+    K_hat_k = max(0, (N_k + S_df . S_v / S_1) / max(D_k - h |S_v|^2 / S_1, T_f v_c^2)),
     S_1 = lambda S_1 + 1,  S_df = lambda S_df + (f_k - f_{k-1}),  S_v = lambda S_v + v_k.
 
 A hand whose grip tightens (or whose goal moves) while the arm yields adds increments that grow
 with the motion but are not its spring; through zero they cancel the spring's (N falls while
-the grip ramps in), with an intercept they are the slowly varying c. The damping the admittance needs is
+the grip ramps in), with an intercept they are the slowly varying c; v_c (`drift_min_speed`)
+floors the centred D as v_min floors D. The damping the admittance needs is
 b_req = gamma tau_l K_hat, gamma the safety factor. Only the lag's share: with tau_l = 0 (the
 true force, a sensor) b_req is zero and the admittance keeps its own damping.
 
@@ -119,6 +120,11 @@ class LagDampingParams:
         force's increments that the hand's own motion of its goal and grip adds, module
         docstring), so a grip that tightens while the arm yields does not hide the spring; false
         (the default): the slope through zero.
+    drift_min_speed: with estimate_drift, the spread of the port speed about its weighted mean,
+        m/s, whose square (times T_f) floors the centred D: a motion that does not vary within
+        the memory does not tell a spring from a drift (0.1: the UR5's observer cells,
+        docs/stability.md, seventh session; a slow swing's centred D stays below it and its
+        estimate with it).
     """
 
     safety_factor: float = 2.0
@@ -134,12 +140,14 @@ class LagDampingParams:
     model_gate: bool = False
     sensor_lag: bool = False
     estimate_drift: bool = False
+    drift_min_speed: float = 0.1
 
     def validate(self, prefix: str) -> None:
         require_positive(f"{prefix}.safety_factor", self.safety_factor)
         require_positive(f"{prefix}.forgetting_time", self.forgetting_time)
         require_positive(f"{prefix}.min_speed", self.min_speed)
         require_positive(f"{prefix}.max_damping", self.max_damping)
+        require_positive(f"{prefix}.drift_min_speed", self.drift_min_speed)
         require_nonnegative(f"{prefix}.damping_ratio", self.damping_ratio)
         require_nonnegative(f"{prefix}.need_damping_ratio", self.need_damping_ratio)
         if not 0.0 <= self.need_joint_speed <= 1.0:
@@ -180,7 +188,7 @@ def stiffness_step(num: float, den: float, force: np.ndarray, previous: np.ndarr
     # Weighted least squares of df = -K h v + c (c per axis): the covariances of df and v.
     centred_num = num + float(s_df @ s_v) / weight
     centred_den = den - period * float(s_v @ s_v) / weight
-    return num, den, max(0.0, centred_num / max(centred_den, floor))
+    return num, den, max(0.0, centred_num / max(centred_den, params.forgetting_time * params.drift_min_speed ** 2))
 
 
 @dataclass(frozen=True)
