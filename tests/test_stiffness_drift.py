@@ -144,3 +144,51 @@ def test_drift_min_speed_floors_the_centred_denominator_on_both_sides_of_its_bou
     v = np.array([[0.2], [0.2 + gap]])
     k = run_estimate(-k_h * H * v, v, params, drift=True)
     assert k == pytest.approx(k_h * (share ** 2 if share < 1 else 1.0), rel=1e-9)
+
+
+@pytest.mark.parametrize("drift", [False, True])
+def test_hold_estimate_keeps_the_last_slope_below_the_floor_and_only_there(drift):
+    # Below the floor (the centred D with the intercept, D through zero) the held estimate is
+    # K_hat_{k-1}; without the hold it is the slope over the floor. Above it both are the slope.
+    held = LagDampingParams(forgetting_time=0.05, min_speed=0.01, drift_min_speed=0.1, hold_estimate=True)
+    floored = LagDampingParams(forgetting_time=0.05, min_speed=0.01, drift_min_speed=0.1)
+    # one sample at 0.05 m/s: D = h v^2 = 2.5e-6 < T_f v_min^2 = 5e-6; the centred D is 0 < 5e-4
+    args = (0.0, 0.0, np.array([-0.5]), np.zeros(1), np.array([0.05]), H)
+    sums = lambda: np.zeros(3) if drift else None  # noqa: E731
+    assert stiffness_step(*args, held, sums(), 1234.0)[2] == 1234.0
+    assert stiffness_step(*args, floored, sums(), 1234.0)[2] == (0.0 if drift else pytest.approx(0.025 / 5e-6))
+    # a spring over two samples whose speeds differ by 2 m/s: above both floors, the slope (3000 N/m)
+    v = np.array([[0.2], [2.2]])
+    for params in (held, floored):
+        num = den = 0.0
+        s = sums()
+        for vk in v:
+            num, den, k = stiffness_step(num, den, -3000.0 * H * vk, np.zeros(1), vk, H, params, s, 1234.0)
+        assert k == pytest.approx(3000.0, rel=1e-9)
+
+
+def test_held_estimate_keeps_the_ur5_cell_at_rest_where_the_lapsing_one_cycles():
+    """The same UR5 cell for 6 s with the intercept: without the hold the arm comes to rest by
+    2.5 s, the estimate with it (K_hat 0), the lag term lapses, the damping falls back (fall
+    time 2 s) and the loop grows again, 1.3 -> 50 mm/s over the last two seconds (a cycle that
+    repeats every 2 s over 10 s, docs/stability.md); with it K_hat stays at the first swing's
+    7641 N/m and the arm stays at rest (1e-11 mm/s). Both the same to 3 digits for q0 offsets
+    of up to 3e-12 rad."""
+    from ftismc_drake.runs.simulate import simulate
+    from ftismc_drake.station.scenario import load_scenario
+    from ftismc_drake.studies.stability import Cell, StudySpec, cell_scenario
+
+    settings = ("{control: {admittance_anti_windup: true}, admittance: {lag_damping: "
+                "{need_damping_ratio: 1.0, model_gate: true, estimate_drift: true, hold_estimate: %s}}}")
+    cell = Cell("ismc_bsp", 10000.0, 5.0, 20.0, "observer", "lag_damping")
+    found = {}
+    for hold in ("false", "true"):
+        scenario = cell_scenario(load_scenario("ur5.yaml"), cell, StudySpec(duration=6.0, stabilized_overrides=(settings % hold,)))
+        run = simulate(scenario, "ismc_bsp")
+        found[hold] = (run.summary["certificate"], run.logs["lag_stiffness"][0])
+    lapsing, k_lapsing = found["false"]
+    assert lapsing["verdict"] == "unstable" and lapsing["speed_before_m_s"] < 5e-3 and lapsing["speed_last_m_s"] > 0.02
+    assert k_lapsing[2500] < 1.0  # at rest at 2.5 s: nothing to estimate from, and the floored ratio is 0
+    held, k_held = found["true"]
+    assert held["verdict"] == "settled" and held["holds"] and held["speed_last_m_s"] < 1e-6
+    assert k_held[2500] == k_held[-1] > 5000.0

@@ -200,6 +200,7 @@ UNCHECKED = {
     "admittance.lag_damping.model_gate": "boolean (the coupled model: tests/test_stabilizers.py)",
     "admittance.lag_damping.sensor_lag": "boolean (the sensor's lag: tests/test_admittance_anti_windup.py)",
     "admittance.lag_damping.estimate_drift": "boolean (the regression with an intercept: tests/test_stiffness_drift.py)",
+    "admittance.lag_damping.hold_estimate": "boolean (the held estimate: tests/test_stiffness_drift.py)",
     "sensing.observer.subtract_disturbance": "boolean",
     "sensing.fixed_time.subtract_disturbance": "boolean",
     "environment.table.enabled": "boolean",

@@ -24,7 +24,10 @@ the weighted covariances of the increments and the velocity:
 A hand whose grip tightens (or whose goal moves) while the arm yields adds increments that grow
 with the motion but are not its spring; through zero they cancel the spring's (N falls while
 the grip ramps in), with an intercept they are the slowly varying c; v_c (`drift_min_speed`)
-floors the centred D as v_min floors D. The damping the admittance needs is
+floors the centred D as v_min floors D. With `hold_estimate`, while D (or the centred D) is
+under its floor K_hat keeps its last value (conditional updating of a least-squares estimate
+without excitation, Astrom and Wittenmark 1995): at rest the floored ratio decays to 0 within
+a few T_f, and an arm held still in a stiff hand would lose the lag term it still needs. The damping the admittance needs is
 b_req = gamma tau_l K_hat, gamma the safety factor. Only the lag's share: with tau_l = 0 (the
 true force, a sensor) b_req is zero and the admittance keeps its own damping.
 
@@ -125,6 +128,11 @@ class LagDampingParams:
         the memory does not tell a spring from a drift (0.1: the UR5's observer cells,
         docs/stability.md, seventh session; a slow swing's centred D stays below it and its
         estimate with it).
+    hold_estimate: while the motion is below the floor (D, or with estimate_drift the centred D,
+        under T_f times its floor speed squared) K_hat keeps its last value instead of being
+        divided by the floor: an arm held still in a stiff hand is still in that hand, and a
+        lag term that lapses at rest lets the loop grow until the motion shows the spring again
+        (module docstring); false (the default): the floored ratio.
     """
 
     safety_factor: float = 2.0
@@ -141,6 +149,7 @@ class LagDampingParams:
     sensor_lag: bool = False
     estimate_drift: bool = False
     drift_min_speed: float = 0.1
+    hold_estimate: bool = False
 
     def validate(self, prefix: str) -> None:
         require_positive(f"{prefix}.safety_factor", self.safety_factor)
@@ -170,25 +179,29 @@ def sensor_lag(cutoff_hz: float, rate_hz: float) -> float:
 
 def stiffness_step(num: float, den: float, force: np.ndarray, previous: np.ndarray, velocity: np.ndarray,
                    period: float, params: LagDampingParams,
-                   sums: np.ndarray | None = None) -> tuple[float, float, float]:
+                   sums: np.ndarray | None = None, last: float = 0.0) -> tuple[float, float, float]:
     """(N_k, D_k, K_hat_k) of the module docstring after one sample. With `sums` ([S_1; S_df (d);
     S_v (d)], updated in place) the slope is that of the regression with an intercept per axis
-    (params.estimate_drift): N and D with the weighted means taken out."""
+    (params.estimate_drift): N and D with the weighted means taken out. `last`: K_hat_{k-1},
+    kept below the floor with params.hold_estimate."""
     keep = float(np.exp(-period / params.forgetting_time))
     increment = force - previous
     num = keep * num - float(increment @ velocity)
     den = keep * den + period * float(velocity @ velocity)
-    floor = params.forgetting_time * params.min_speed ** 2
     if sums is None:
-        return num, den, max(0.0, num / max(den, floor))
-    d = velocity.size
-    sums *= keep
-    sums += np.concatenate([[1.0], increment, velocity])
-    weight, s_df, s_v = sums[0], sums[1: 1 + d], sums[1 + d:]
-    # Weighted least squares of df = -K h v + c (c per axis): the covariances of df and v.
-    centred_num = num + float(s_df @ s_v) / weight
-    centred_den = den - period * float(s_v @ s_v) / weight
-    return num, den, max(0.0, centred_num / max(centred_den, params.forgetting_time * params.drift_min_speed ** 2))
+        slope, spread, floor = num, den, params.forgetting_time * params.min_speed ** 2
+    else:
+        d = velocity.size
+        sums *= keep
+        sums += np.concatenate([[1.0], increment, velocity])
+        weight, s_df, s_v = sums[0], sums[1: 1 + d], sums[1 + d:]
+        # Weighted least squares of df = -K h v + c (c per axis): the covariances of df and v.
+        slope = num + float(s_df @ s_v) / weight
+        spread = den - period * float(s_v @ s_v) / weight
+        floor = params.forgetting_time * params.drift_min_speed ** 2
+    if params.hold_estimate and spread < floor:
+        return num, den, last
+    return num, den, max(0.0, slope / max(spread, floor))
 
 
 @dataclass(frozen=True)
@@ -324,7 +337,7 @@ class LagDamping(LeafSystem):
         force, velocity = self._force.Eval(context), self._velocity.Eval(context)
         previous = x[3: 3 + d]
         sums = x[self._drift_index: self._drift_index + 1 + 2 * d].copy() if self.params.estimate_drift else None
-        num, den, k = stiffness_step(x[0], x[1], force, previous, velocity, self.period, self.params, sums)
+        num, den, k = stiffness_step(x[0], x[1], force, previous, velocity, self.period, self.params, sums, x[2])
         state = [[num, den, k], force]
         if self._need:
             energy = observed_energy(x[3 + d], force, velocity, self.period, self.lag, previous)
