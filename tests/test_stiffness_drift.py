@@ -148,15 +148,18 @@ def test_drift_min_speed_floors_the_centred_denominator_on_both_sides_of_its_bou
 
 @pytest.mark.parametrize("drift", [False, True])
 def test_hold_estimate_keeps_the_last_slope_below_the_floor_and_only_there(drift):
-    # Below the floor (the centred D with the intercept, D through zero) the held estimate is
-    # K_hat_{k-1}; without the hold it is the slope over the floor. Above it both are the slope.
+    # Below the floor (the centred D with the intercept, D through zero) the held estimate is the
+    # larger of K_hat_{k-1} and the slope over the floor, which is the estimate without the
+    # hold. Above it both are the slope.
     held = LagDampingParams(forgetting_time=0.05, min_speed=0.01, drift_min_speed=0.1, hold_estimate=True)
     floored = LagDampingParams(forgetting_time=0.05, min_speed=0.01, drift_min_speed=0.1)
     # one sample at 0.05 m/s: D = h v^2 = 2.5e-6 < T_f v_min^2 = 5e-6; the centred D is 0 < 5e-4
     args = (0.0, 0.0, np.array([-0.5]), np.zeros(1), np.array([0.05]), H)
     sums = lambda: np.zeros(3) if drift else None  # noqa: E731
-    assert stiffness_step(*args, held, sums(), 1234.0)[2] == 1234.0
-    assert stiffness_step(*args, floored, sums(), 1234.0)[2] == (0.0 if drift else pytest.approx(0.025 / 5e-6))
+    below = 0.0 if drift else 0.025 / 5e-6  # 5000 N/m through zero
+    assert stiffness_step(*args, floored, sums(), 1234.0)[2] == pytest.approx(below)
+    assert stiffness_step(*args, held, sums(), 1234.0)[2] == pytest.approx(max(1234.0, below))
+    assert stiffness_step(*args, held, sums(), 9000.0)[2] == 9000.0
     # a spring over two samples whose speeds differ by 2 m/s: above both floors, the slope (3000 N/m)
     v = np.array([[0.2], [2.2]])
     for params in (held, floored):

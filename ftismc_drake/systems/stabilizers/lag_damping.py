@@ -25,7 +25,7 @@ A hand whose grip tightens (or whose goal moves) while the arm yields adds incre
 with the motion but are not its spring; through zero they cancel the spring's (N falls while
 the grip ramps in), with an intercept they are the slowly varying c; v_c (`drift_min_speed`)
 floors the centred D as v_min floors D. With `hold_estimate`, while D (or the centred D) is
-under its floor K_hat keeps its last value (conditional updating of a least-squares estimate
+under its floor K_hat = max(K_hat_{k-1}, the floored ratio) (conditional updating of a least-squares estimate
 without excitation, Astrom and Wittenmark 1995): at rest the floored ratio decays to 0 within
 a few T_f, and an arm held still in a stiff hand would lose the lag term it still needs. The damping the admittance needs is
 b_req = gamma tau_l K_hat, gamma the safety factor. Only the lag's share: with tau_l = 0 (the
@@ -129,8 +129,9 @@ class LagDampingParams:
         docs/stability.md, seventh session; a slow swing's centred D stays below it and its
         estimate with it).
     hold_estimate: while the motion is below the floor (D, or with estimate_drift the centred D,
-        under T_f times its floor speed squared) K_hat keeps its last value instead of being
-        divided by the floor: an arm held still in a stiff hand is still in that hand, and a
+        under T_f times its floor speed squared) K_hat is the larger of its last value and the
+        floored ratio (a lower bound of the slope), so it rises on evidence and does not decay at
+        rest: an arm held still in a stiff hand is still in that hand, and a
         lag term that lapses at rest lets the loop grow until the motion shows the spring again
         (module docstring); false (the default): the floored ratio.
     """
@@ -199,9 +200,11 @@ def stiffness_step(num: float, den: float, force: np.ndarray, previous: np.ndarr
         slope = num + float(s_df @ s_v) / weight
         spread = den - period * float(s_v @ s_v) / weight
         floor = params.forgetting_time * params.drift_min_speed ** 2
+    estimate = max(0.0, slope / max(spread, floor))
     if params.hold_estimate and spread < floor:
-        return num, den, last
-    return num, den, max(0.0, slope / max(spread, floor))
+        # Below the floor the ratio is a lower bound of the slope: it may raise K_hat, not lower it.
+        return num, den, max(last, estimate)
+    return num, den, estimate
 
 
 @dataclass(frozen=True)
