@@ -1,5 +1,7 @@
 """Shared test helpers: running a built diagram and recomputing quantities from its logs."""
 
+import csv
+
 import numpy as np
 
 from ftismc_drake.station.diagram import build_diagram
@@ -36,3 +38,12 @@ def psi_from_truth(built, logs):
         M = plant.CalcMassMatrix(ctx)
         out[:, k] = J @ np.linalg.solve(M, J.T @ logs["f_e"][:, k] - eq35(q[0], q[1]))
     return out
+
+
+def write_rows(path, fields, rows) -> str:
+    """A stability.csv-like table of `rows` with columns `fields` at `path`; returns the path."""
+    with path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fields)
+        writer.writeheader()
+        writer.writerows(rows)
+    return str(path)

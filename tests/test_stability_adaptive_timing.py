@@ -1,8 +1,9 @@
 """scripts/stability_adaptive_timing.py: the two sets of cells it takes from a map and how it judges a setting."""
 
-import csv
 import importlib.util
 import sys
+
+from helpers import write_rows
 
 from ftismc_drake.studies.stability import COMPLIANCE_BUDGET
 
@@ -27,11 +28,7 @@ def _row(k_h, stabilizer, verdict, rmse, sensing="truth", certified=None, scenar
 
 
 def _write(path, rows):
-    with path.open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, FIELDS)
-        writer.writeheader()
-        writer.writerows(rows)
-    return str(path)
+    return write_rows(path, FIELDS, rows)
 
 
 def test_a_setting_is_judged_on_the_maps_out_of_budget_and_rescued_cells(tmp_path, monkeypatch):

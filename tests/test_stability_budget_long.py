@@ -1,9 +1,9 @@
 """scripts/stability_budget_long.py: which pairs it lists and how it judges them from longer runs."""
 
-import csv
 import importlib.util
 
 import pytest
+from helpers import write_rows
 
 from ftismc_drake.studies.stability import COMPLIANCE_BUDGET
 
@@ -28,11 +28,7 @@ def _row(k_h, stabilizer, verdict, rmse, before=10.0, last=8.0, peak=0.3, status
 
 
 def _write(path, rows):
-    with path.open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, FIELDS)
-        writer.writeheader()
-        writer.writerows(rows)
-    return str(path)
+    return write_rows(path, FIELDS, rows)
 
 
 def test_pairs_are_the_maps_out_of_budget_pairs_judged_again(tmp_path):
