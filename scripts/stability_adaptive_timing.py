@@ -41,7 +41,13 @@ def stable(r: dict) -> bool:
     return r["verdict"] != "unstable"
 
 
-def arm_map(paths: list[str], sensings: set[str], none_paths: list[str] = (), only: set | None = None) -> tuple[dict, dict]:
+def arm_map(paths: list[str], sensings: set[str], none_paths: list[str] = (), only: set | None = None,
+            arm: str | None = None) -> tuple[dict, dict]:
+    if arm is not None:  # compose keys rows by cell alone: another arm's table would replace this arm's rows
+        for path in [*paths, *none_paths]:
+            others = {r["scenario"] for r in read_rows(Path(path))} - {arm}
+            if others:
+                raise SystemExit(f"{path}: rows of {sorted(others)}, not only of the arm {arm}")
     plain, stabilized = compose(paths)
     for path in none_paths:
         plain.update({cell(r): r for r in read_rows(Path(path)) if r["stabilizer"] == "none" and cell(r) in plain})
@@ -155,7 +161,7 @@ def main() -> int:
         for path in args.setting[0][1:]:
             for r in read_rows(Path(path)):
                 only.setdefault(r["scenario"], set()).add(cell(r))
-    maps = {arm: arm_map(paths, sensings, nones.get(arm, []), None if only is None else only.get(arm, set()))
+    maps = {arm: arm_map(paths, sensings, nones.get(arm, []), None if only is None else only.get(arm, set()), arm)
             for arm, *paths in args.map}
     report(maps, [(s, paths) for s, *paths in args.setting], Path(args.out))
     return 0

@@ -3,6 +3,7 @@
 import importlib.util
 import sys
 
+import pytest
 from helpers import write_rows
 
 from ftismc_drake.studies.stability import COMPLIANCE_BUDGET
@@ -74,3 +75,13 @@ def test_longer_none_rows_replace_the_maps_and_only_the_cells_asked_are_judged(t
     assert list(plain) == list(was) == [("ismc_bsp", "truth", 1.0, 20.0, 20.0)]
     judged = module.judge(plain, was, {})
     assert judged["out"] == [] and judged["rescued"] == list(was)  # none unstable over the longer run: rescued
+
+
+def test_a_table_of_another_arm_is_refused(tmp_path, monkeypatch):
+    module = _script(monkeypatch)
+    base = _write(tmp_path / "map.csv", [_row(1.0, "none", "decaying", 1.0), _row(1.0, "lag_damping", "settled", 5.0)])
+    other = _write(tmp_path / "other.csv", [_row(1.0, "lag_damping", "settled", 1.0, scenario="other")])
+    assert module.arm_map([base, other], {"truth"})[1][("ismc_bsp", "truth", 1.0, 20.0, 20.0)]["scenario"] == "other"
+    with pytest.raises(SystemExit, match="other.csv: rows of \\['other'\\], not only of the arm arm"):
+        module.arm_map([base, other], {"truth"}, arm="arm")
+    module.arm_map([base], {"truth"}, arm="arm")
