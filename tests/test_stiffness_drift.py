@@ -11,9 +11,22 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
+from ftismc_drake.runs.simulate import SimulationResult, simulate
+from ftismc_drake.station.scenario import load_scenario
+from ftismc_drake.studies.stability import Cell, StudySpec, cell_scenario
 from ftismc_drake.systems.stabilizers.lag_damping import LagDamping, LagDampingParams, stiffness_step
 
 H = 1e-3
+
+
+def run_ur5_cell(duration: float, options: str) -> SimulationResult:
+    """The UR5 map cell (ismc_bsp, observer, K_h = 10000 N/m, (k_m, k_b) = (5, 20)) with the gate
+    map's stabilized settings and lag_damping `options` (YAML mapping entries)."""
+    settings = ("{control: {admittance_anti_windup: true}, admittance: {lag_damping: "
+                "{need_damping_ratio: 1.0, model_gate: true, %s}}}" % options)
+    cell = Cell("ismc_bsp", 10000.0, 5.0, 20.0, "observer", "lag_damping")
+    scenario = cell_scenario(load_scenario("ur5.yaml"), cell, StudySpec(duration=duration, stabilized_overrides=(settings,)))
+    return simulate(scenario, "ismc_bsp")
 
 
 def run_estimate(increments: np.ndarray, velocities: np.ndarray, params: LagDampingParams, drift: bool) -> float:
@@ -112,17 +125,9 @@ def test_ur5_light_admittance_under_a_stiff_grip_gives_energy_back_through_zero_
     the intercept it holds (margin 0 J). K_hat passes 1000 N/m (the coupled model's boundary
     there, about) at 0.653 s through zero and at 0.635 s with the intercept. Both margins are the same to 6 digits for q0 offsets of
     up to 3e-12 rad (docs/stability.md, seventh session), against the certificate's 0.01 J."""
-    from ftismc_drake.runs.simulate import simulate
-    from ftismc_drake.station.scenario import load_scenario
-    from ftismc_drake.studies.stability import Cell, StudySpec, cell_scenario
-
-    settings = ("{control: {admittance_anti_windup: true}, admittance: {lag_damping: "
-                "{need_damping_ratio: 1.0, model_gate: true, estimate_drift: %s}}}")
-    cell = Cell("ismc_bsp", 10000.0, 5.0, 20.0, "observer", "lag_damping")
     margins = {}
     for drift in ("false", "true"):
-        scenario = cell_scenario(load_scenario("ur5.yaml"), cell, StudySpec(duration=2.5, stabilized_overrides=(settings % drift,)))
-        run = simulate(scenario, "ismc_bsp")
+        run = run_ur5_cell(2.5, f"estimate_drift: {drift}")
         certificate = run.summary["certificate"]
         assert certificate["verdict"] != "unstable"
         t, k_hat = run.logs["t"], run.logs["lag_stiffness"][0]
@@ -177,17 +182,9 @@ def test_held_estimate_keeps_the_ur5_cell_at_rest_where_the_lapsing_one_cycles()
     repeats every 2 s over 10 s, docs/stability.md); with it K_hat stays at the first swing's
     7641 N/m and the arm stays at rest (1e-11 mm/s). Both the same to 3 digits for q0 offsets
     of up to 3e-12 rad."""
-    from ftismc_drake.runs.simulate import simulate
-    from ftismc_drake.station.scenario import load_scenario
-    from ftismc_drake.studies.stability import Cell, StudySpec, cell_scenario
-
-    settings = ("{control: {admittance_anti_windup: true}, admittance: {lag_damping: "
-                "{need_damping_ratio: 1.0, model_gate: true, estimate_drift: true, hold_estimate: %s}}}")
-    cell = Cell("ismc_bsp", 10000.0, 5.0, 20.0, "observer", "lag_damping")
     found = {}
     for hold in ("false", "true"):
-        scenario = cell_scenario(load_scenario("ur5.yaml"), cell, StudySpec(duration=6.0, stabilized_overrides=(settings % hold,)))
-        run = simulate(scenario, "ismc_bsp")
+        run = run_ur5_cell(6.0, f"estimate_drift: true, hold_estimate: {hold}")
         found[hold] = (run.summary["certificate"], run.logs["lag_stiffness"][0])
     lapsing, k_lapsing = found["false"]
     assert lapsing["verdict"] == "unstable" and lapsing["speed_before_m_s"] < 5e-3 and lapsing["speed_last_m_s"] > 0.02
