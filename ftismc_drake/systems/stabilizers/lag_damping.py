@@ -15,8 +15,8 @@ increments against the port's velocity, with exponential forgetting (time consta
 
 (f_dot = -K_h v for a spring, so N / D is K_h). With `estimate_drift` the regression has an
 intercept per axis, f_k - f_{k-1} = -K h v_k + c (weighted least squares with a constant
-regressor and exponential forgetting, as in Astrom and Wittenmark, "Adaptive Control", 1995), so K_hat is the ratio of
-the weighted covariances of the increments and the velocity:
+regressor and exponential forgetting, as in Astrom and Wittenmark, "Adaptive Control", 1995),
+so K_hat is the ratio of the weighted covariances of the increments and the velocity:
 
     K_hat_k = max(0, (N_k + S_df . S_v / S_1) / max(D_k - h |S_v|^2 / S_1, T_f v_c^2)),
     S_1 = lambda S_1 + 1,  S_df = lambda S_df + (f_k - f_{k-1}),  S_v = lambda S_v + v_k.
@@ -25,11 +25,14 @@ A hand whose grip tightens (or whose goal moves) while the arm yields adds incre
 with the motion but are not its spring; through zero they cancel the spring's (N falls while
 the grip ramps in), with an intercept they are the slowly varying c; v_c (`drift_min_speed`)
 floors the centred D as v_min floors D. With `hold_estimate`, while D (or the centred D) is
-under its floor K_hat = max(K_hat_{k-1}, the floored ratio) (conditional updating of a least-squares estimate
-without excitation, Astrom and Wittenmark 1995): at rest the floored ratio decays to 0 within
-a few T_f, and an arm held still in a stiff hand would lose the lag term it still needs. The damping the admittance needs is
-b_req = gamma tau_l K_hat, gamma the safety factor. Only the lag's share: with tau_l = 0 (the
-true force, a sensor) b_req is zero and the admittance keeps its own damping.
+under its floor K_hat = max(K_hat_{k-1}, the floored ratio) (conditional updating of a
+least-squares estimate without excitation, Astrom and Wittenmark 1995): at rest the floored
+ratio decays to 0 within a few T_f, and an arm held still in a stiff hand would lose the lag
+term it still needs.
+
+The damping the admittance needs is b_req = gamma tau_l K_hat, gamma the safety factor. Only the
+lag's share: with tau_l = 0 (the true force, a sensor) b_req is zero and the admittance keeps its
+own damping.
 
 With a damping ratio zeta_min > 0, b_req is also at least 2 zeta_min sqrt(k_m K_hat): the damping that
 gives the admittance's mass k_m on the estimated spring K_hat that damping ratio (the same
