@@ -60,6 +60,7 @@ from ftismc_drake.systems.delay_predictor import DelayPredictor, reference_shift
 from ftismc_drake.systems.monitor import MonitorLimits, RunMonitor
 from ftismc_drake.systems.sensing.external_torque import ExternalTorqueToForce
 from ftismc_drake.systems.sensing.faults import FaultGuard, SensorFault
+from ftismc_drake.systems.sensing.force_sensor import low_pass_pole
 from ftismc_drake.systems.sensing.fixed_time_observer import FixedTimeForceObserver
 from ftismc_drake.systems.sensing.momentum_observer import MomentumObserver
 from ftismc_drake.systems.stabilizers.anti_windup import TorqueShortfall
@@ -280,7 +281,8 @@ def add_stabilizer(builder: DiagramBuilder, scenario: Scenario, force_port: Outp
             velocity = builder.AddNamedSystem("port_velocity", PortVelocity(model_plant, model_task))
             lag = builder.AddNamedSystem("lag_damping", LagDamping(d, period, read_lag(scenario, True), adm.lag_damping,
                                                                     max(adm.mass), **need_limits(scenario, model_plant),
-                                                                    **lag_model(scenario, model_plant, model_task, controller)))
+                                                                    **lag_model(scenario, model_plant, model_task, controller),
+                                                                    sensor_pole=sensor_pole(scenario)))
             builder.Connect(station.output(STATE), velocity.GetInputPort("plant_state"))
             if lag.HasInputPort("plant_state"):
                 builder.Connect(station.output(STATE), lag.GetInputPort("plant_state"))
@@ -345,6 +347,15 @@ def add_contact_observer(builder: DiagramBuilder, scenario: Scenario, force_port
     builder.Connect(negate.get_output_port(), total.get_input_port(2))
     systems.update(contact_observer=observer, read_lagged=lagged, contact_force_read=total)
     return total.get_output_port()
+
+
+def sensor_pole(scenario: Scenario) -> float | None:
+    """With lag_damping.sensor_energy and an F/T sensor, the pole of its low-pass at its rate (the
+    energy sign inverts it, lag_damping.py); else None."""
+    s = scenario.sensing
+    if not (scenario.admittance.lag_damping.sensor_energy and s.force == "sensor"):
+        return None
+    return low_pass_pole(s.sensor.cutoff_hz, 1.0 / s.sensor.rate_hz)
 
 
 def read_lag(scenario: Scenario, always: bool = False) -> float:

@@ -723,6 +723,11 @@ class Scenario:
         if self.admittance.lag_damping.contact_observer and self.sensing.force not in ("truth", "sensor"):
             raise ConfigError("admittance.lag_damping.contact_observer", f"needs sensing.force truth or sensor (the "
                               f"{self.sensing.force!r} estimate already holds the whole external force)")
+        lag_damping, sensor = self.admittance.lag_damping, self.sensing.sensor
+        if lag_damping.sensor_energy and self.sensing.force == "sensor" and sensor.rate_hz != self.control.rate_hz:
+            raise ConfigError("admittance.lag_damping.sensor_energy", f"needs sensing.sensor.rate_hz equal to "
+                              f"control.rate_hz (the inverse pairs their samples), got {sensor.rate_hz} and "
+                              f"{self.control.rate_hz}")
         require_length("disturbance.joints", self.disturbance.joints, 2)
         for k, pulse in enumerate(self.disturbance.pulses):
             name = f"disturbance.pulses[{k}]"

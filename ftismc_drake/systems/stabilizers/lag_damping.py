@@ -74,6 +74,21 @@ force f = -K_hat x through the task mass m, which the law does not cancel), x_r 
 which tends to the first as k_p, k_d grow. A soft servo (k_p m below the hand's stiffness) puts
 the arm's own passive impedance in series with the admittance, and the lag's negative damping
 no longer reaches the port (docs/stability.md, fifth session: the Panda's and UR5's ctc).
+With a hand damping B_lo > 0 (`hand_damping`) the model's hand is K_hat + B_lo s in both
+polynomials (the hand's force -(K_h + B_h s) x with B_h >= B_lo): the robot does not know the
+person's damping, but a lower bound of it is a property of the people who will hold the arm, as
+the bounded human impedance of Buerger and Hogan's complementary stability (2007, IEEE T-RO
+23(2)) is; it moves the model's boundary, not the estimate.
+
+With `sensor_energy` (an F/T sensor read at the controller's samples, its filter y_{k+1} = a y_k +
+(1 - a) u_k known: force_sensor.py) the energy sign's W is summed from the force the filter was
+given, its recursion inverted one sample late, against the port velocity of that sample:
+
+    W_k = W_{k-1} + h u_{k-1} . v_{k-1},   u_{k-1} = (y_k - a y_{k-1}) / (1 - a),
+
+the true port's sum of Hannaford and Ryu's eq 7 up to the sensor's noise (whose differences
+telescope in the sum), where the lag term tau_l (f_k - f_{k-1}) . v_k is a first-order
+approximation that drifts by a few per cent of the energy exchanged.
 
 With `contact_observer` (station/diagram.py) the force the admittance reads gains what a
 momentum observer of the whole external force sees beyond the force read: f_read + f_ext_hat -
@@ -137,6 +152,12 @@ class LagDampingParams:
         rest: an arm held still in a stiff hand is still in that hand, and a
         lag term that lapses at rest lets the loop grow until the motion shows the spring again
         (module docstring); false (the default): the floored ratio.
+    hand_damping: B_lo, N s/m (>= 0): a lower bound of the damping of the hands that hold the arm,
+        counted in the model gate's hand (module docstring); 0 (the default): a pure spring.
+    sensor_energy: with sensing.force "sensor", the need-driven term's energy sign sums the force
+        the sensor's filter was given (its recursion inverted, module docstring) in place of the
+        lag term; needs the sensor sampled at the controller's rate; false (the default): the
+        lag term.
     """
 
     safety_factor: float = 2.0
@@ -154,6 +175,8 @@ class LagDampingParams:
     estimate_drift: bool = False
     drift_min_speed: float = 0.1
     hold_estimate: bool = False
+    hand_damping: float = 0.0
+    sensor_energy: bool = False
 
     def validate(self, prefix: str) -> None:
         require_positive(f"{prefix}.safety_factor", self.safety_factor)
@@ -170,6 +193,7 @@ class LagDampingParams:
             raise ConfigError(f"{prefix}.need_torque", f"must be in (0, 1] (a share of the torque limit), "
                                                        f"got {self.need_torque}")
         require_nonnegative(f"{prefix}.need_energy", self.need_energy)
+        require_nonnegative(f"{prefix}.hand_damping", self.hand_damping)
 
 
 def sensor_lag(cutoff_hz: float, rate_hz: float) -> float:
@@ -221,20 +245,22 @@ class Servo:
 
 
 def coupled_loop_unstable(k_h: float, mass: float, damping: float, stiffness: float, lag: float, period: float,
-                          servo: Servo | None = None) -> bool:
+                          servo: Servo | None = None, hand_damping: float = 0.0) -> bool:
     """Whether the module docstring's characteristic polynomial has a root with Re >= 0: eq 10
     (k_m = `mass` kg, k_b = `damping` N s/m, k_k = `stiffness` N/m) read through the lag tau_l
-    = `lag` s and one sample (`period` s), the hand K_hat = `k_h` N/m, exact tracking or `servo`."""
+    = `lag` s and one sample (`period` s), the hand K_hat = `k_h` N/m (with `hand_damping` B_lo
+    N s/m: K_hat + B_lo s), exact tracking or `servo`."""
     p = np.polynomial.polynomial
+    hand = [k_h, hand_damping] if hand_damping > 0 else [k_h]
     # linear_prediction's loop (first-order Pade of the sample), with the servo's series compliance.
     admittance = p.polymul(p.polymul([stiffness, damping, mass], [1.0, lag]), [1.0, period / 2])
     delayed = [1.0, -period / 2]
     if servo is None:
-        char = p.polyadd(admittance, p.polymul([k_h], delayed))
+        char = p.polyadd(admittance, p.polymul(hand, delayed))
     else:
         s_poly = [servo.kp, servo.kd, 1.0]
-        char = p.polyadd(p.polymul(p.polyadd(p.polymul([servo.mass], s_poly), [k_h]), admittance),
-                         p.polymul(p.polymul([servo.mass * k_h], s_poly), delayed))
+        char = p.polyadd(p.polymul(p.polyadd(p.polymul([servo.mass], s_poly), hand), admittance),
+                         p.polymul(p.polymul(p.polymul([servo.mass], hand), s_poly), delayed))
     return bool(np.any(np.real(p.polyroots(char)) >= 0))
 
 
@@ -275,12 +301,15 @@ class LagDamping(LeafSystem):
     `torque_limit` (N m per joint) input `torque` (the controller's command). Without them the
     sign is not read. With params.model_gate (and a lag) `model_axes` gives each
     axis's (k_m, k_b, k_k) and `servo` the inner loop (None: exact tracking); the state gains
-    the gate (1 while the model is unstable at K_hat), output `lag_counts`.
+    the gate (1 while the model is unstable at K_hat), output `lag_counts`. With a `sensor_pole`
+    (the F/T sensor's a, params.sensor_energy) and the need-driven term the energy sign sums the
+    sensor's inverted filter and the state gains v_{k-1} (d).
     """
 
     def __init__(self, d: int, period: float, lag: float, params: LagDampingParams, mass: float = 0.0,
                  velocity_limit=(), num_positions: int | None = None, torque_limit=(),
-                 model_axes: Sequence[tuple[float, float, float]] = (), servo: Servo | None = None):
+                 model_axes: Sequence[tuple[float, float, float]] = (), servo: Servo | None = None,
+                 sensor_pole: float | None = None):
         super().__init__()
         if not period > 0:
             raise ValueError(f"LagDamping.period: must be > 0 s, got {period}")
@@ -289,6 +318,8 @@ class LagDamping(LeafSystem):
         if not mass >= 0:
             raise ValueError(f"LagDamping.mass: must be >= 0 kg, got {mass}")
         params.validate("LagDamping")
+        if sensor_pole is not None and not 0.0 <= sensor_pole < 1.0:
+            raise ValueError(f"LagDamping.sensor_pole: must be in [0, 1) (the sensor's low-pass pole), got {sensor_pole}")
         self.period, self.lag, self.params, self.mass = float(period), float(lag), params, float(mass)
         self._d = d
         self._need = params.need_damping_ratio > 0
@@ -304,7 +335,9 @@ class LagDamping(LeafSystem):
         self._force = self.DeclareVectorInputPort("force", d)
         self._velocity = self.DeclareVectorInputPort("velocity", d)
         self._drift_index = self._gate_index + (1 if self._gate else 0)
-        self._state = self.DeclareDiscreteState(self._drift_index + (1 + 2 * d if params.estimate_drift else 0))
+        self._pole = sensor_pole if self._need else None
+        self._velocity_index = self._drift_index + (1 + 2 * d if params.estimate_drift else 0)
+        self._state = self.DeclareDiscreteState(self._velocity_index + (d if self._pole is not None else 0))
         if self._need:
             n = self._limit.size
             if n and num_positions is None:
@@ -334,7 +367,8 @@ class LagDamping(LeafSystem):
 
     def model_unstable(self, stiffness: float) -> bool:
         """The coupled model (module docstring) unstable at K_hat = `stiffness` on any axis."""
-        return stiffness > 0 and any(coupled_loop_unstable(stiffness, m, b, k, self.lag, self.period, self._servo)
+        return stiffness > 0 and any(coupled_loop_unstable(stiffness, m, b, k, self.lag, self.period, self._servo,
+                                                                     self.params.hand_damping)
                                      for m, b, k in self._axes)
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
@@ -346,7 +380,12 @@ class LagDamping(LeafSystem):
         num, den, k = stiffness_step(x[0], x[1], force, previous, velocity, self.period, self.params, sums, x[2])
         state = [[num, den, k], force]
         if self._need:
-            energy = observed_energy(x[3 + d], force, velocity, self.period, self.lag, previous)
+            if self._pole is None:
+                energy = observed_energy(x[3 + d], force, velocity, self.period, self.lag, previous)
+            else:
+                # The sensor's recursion inverted: the force it was given one sample ago, with that sample's velocity.
+                given = (force - self._pole * previous) / (1.0 - self._pole)
+                energy = x[3 + d] + self.period * float(given @ x[self._velocity_index: self._velocity_index + d])
             joints = self._plant_state.Eval(context)[self._nq:] if self._plant_state is not None else np.zeros(0)
             torque = self._torque.Eval(context) if self._torque is not None else np.zeros(0)
             signs = need_signs(joints, self._limit, torque, self._torque_limit, energy, self.params)
@@ -355,4 +394,6 @@ class LagDamping(LeafSystem):
             state.append([1.0 if self.model_unstable(k) else 0.0])
         if sums is not None:
             state.append(sums)
+        if self._pole is not None:
+            state.append(velocity)
         discrete_state.set_value(self._state, np.concatenate(state))
