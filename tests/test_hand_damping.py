@@ -12,8 +12,10 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Sine
 
+from ftismc_drake.runs.simulate import simulate
 from ftismc_drake.station.diagram import sensor_pole
 from ftismc_drake.station.scenario import apply_overrides, load_scenario
+from ftismc_drake.studies.stability import Cell, StudySpec, cell_scenario
 from ftismc_drake.systems.sensing.force_sensor import ForceTorqueSensor, low_pass_pole
 from ftismc_drake.systems.stabilizers.lag_damping import LagDamping, LagDampingParams, Servo, coupled_loop_unstable
 from ftismc_drake.util.validation import ConfigError
@@ -110,3 +112,27 @@ def test_sensor_energy_refuses_a_sensor_at_another_rate_by_name():
         sensor_scenario("{sensing: {sensor: {rate_hz: 500.0}}}").validate()
     sensor_scenario().validate()  # at the controller's rate: accepted
     apply_overrides(sensor_scenario("{sensing: {sensor: {rate_hz: 500.0}}}"), "{sensing: {force: truth}}").validate()
+
+
+def run_ur5_sensor_cell(stabilizer: str, hand_damping: float, duration: float = 1.2):
+    """The UR5 map cell (ismc_bsp, sensor, K_h = 3000 N/m, (k_m, k_b) = (20, 20)) with the
+    seventh session's settings D (README) and `hand_damping`; `stabilizer` "none" or "lag_damping"."""
+    settings = ("{control: {admittance_anti_windup: true}, admittance: {adaptive: {critical_index: 4.5}, lag_damping: "
+                "{need_damping_ratio: 1.0, model_gate: true, estimate_drift: true, hold_estimate: true, "
+                "sensor_lag: true, hand_damping: %r}}}" % hand_damping)
+    cell = Cell("ismc_bsp", 3000.0, 20.0, 20.0, "sensor", stabilizer)
+    return simulate(cell_scenario(load_scenario("ur5.yaml"), cell,
+                                  StudySpec(duration=duration, stabilized_overrides=(settings,))), "ismc_bsp")
+
+
+def test_a_five_n_s_per_m_hand_keeps_the_sensor_cells_gate_shut_at_3000_n_per_m():
+    # The pure spring's model (boundary 2750 N/m) opens the gate on an estimate of about 3000 N/m
+    # from 0.92 s and raises the damping; with B_lo = 5 (boundary 3443) it stays shut and the
+    # admittance keeps its own 20 N s/m, as the run without a stabilizer does.
+    spring, damped = run_ur5_sensor_cell("lag_damping", 0.0), run_ur5_sensor_cell("lag_damping", 5.0)
+    assert spring.logs["lag_stiffness"].max() == pytest.approx(damped.logs["lag_stiffness"].max(), rel=0.05)
+    assert 2750.0 < damped.logs["lag_stiffness"].max() < 3443.0
+    assert spring.logs["lag_model"].max() == 1.0 and damped.logs["lag_model"].max() == 0.0
+    gains = damped.logs["admittance_gains"]
+    assert np.all(gains[gains.shape[0] // 2:] == 20.0)
+    assert spring.logs["admittance_gains"][gains.shape[0] // 2:].max() > 30.0
