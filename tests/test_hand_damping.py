@@ -136,3 +136,17 @@ def test_a_five_n_s_per_m_hand_keeps_the_sensor_cells_gate_shut_at_3000_n_per_m(
     gains = damped.logs["admittance_gains"]
     assert np.all(gains[gains.shape[0] // 2:] == 20.0)
     assert spring.logs["admittance_gains"][gains.shape[0] // 2:].max() > 30.0
+
+
+def test_the_boundaries_script_brackets_the_models_boundary():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("hand_damping_boundaries", "scripts/hand_damping_boundaries.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    lag = 1e-3 / (1 - low_pass_pole(30.0, 1e-3)) + 0.5e-3
+    k = script.boundary(20.0, 20.0, lag, 5.0)
+    step = (1e6 / 10.0) ** (1 / 3999)  # the grid's ratio between neighbours
+    assert coupled_loop_unstable(k, 20.0, 20.0, 100.0, lag, 1e-3, hand_damping=5.0)
+    assert not coupled_loop_unstable(k / step, 20.0, 20.0, 100.0, lag, 1e-3, hand_damping=5.0)
+    assert 3400.0 < k < 3500.0
