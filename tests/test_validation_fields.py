@@ -203,6 +203,8 @@ UNCHECKED = {
     "admittance.lag_damping.estimate_drift": "boolean (the regression with an intercept: tests/test_stiffness_drift.py)",
     "admittance.lag_damping.hold_estimate": "boolean (the held estimate: tests/test_stiffness_drift.py)",
     "admittance.lag_damping.sensor_energy": "boolean (its rate is checked: tests/test_hand_damping.py)",
+    "admittance.lag_damping.need_stored_energy": "boolean (needs the need-driven term: tests/test_stored_energy.py)",
+    "admittance.lag_damping.adaptive_law": "boolean (the law off: tests/test_stored_energy.py)",
     "sensing.observer.subtract_disturbance": "boolean",
     "sensing.fixed_time.subtract_disturbance": "boolean",
     "environment.table.enabled": "boolean",

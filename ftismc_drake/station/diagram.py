@@ -244,9 +244,11 @@ def admittance_filter(scenario: Scenario, sampled: bool = False) -> System:
         return VariableAdmittance(adm.mass, adm.damping, adm.stiffness, period, adm.adaptive, tank, return_rate=shortfall)
     if adm.stabilizer == "lag_damping":
         # The mass held: raising the damping alone is passive (no tank to pay from).
+        lag = adm.lag_damping
         return VariableAdmittance(adm.mass, adm.damping, adm.stiffness, period,
                                   dataclasses.replace(adm.adaptive, scale_mass=False), damping_floor=True,
-                                  return_rate=shortfall)
+                                  return_rate=shortfall, use_index=lag.adaptive_law,
+                                  stored_energy=lag.need_stored_energy and lag.need_damping_ratio > 0)
     return AdmittanceFilter(adm.mass, adm.damping, adm.stiffness, period if sampled else 0.0)
 
 
@@ -288,6 +290,8 @@ def add_stabilizer(builder: DiagramBuilder, scenario: Scenario, force_port: Outp
                 builder.Connect(station.output(STATE), lag.GetInputPort("plant_state"))
             if lag.HasInputPort("torque"):
                 builder.Connect(controller_torque, lag.GetInputPort("torque"))
+            if lag.HasInputPort("stored_energy"):
+                builder.Connect(admittance.GetOutputPort("stored_energy"), lag.GetInputPort("stored_energy"))
             builder.Connect(force_port, lag.GetInputPort("force"))
             builder.Connect(velocity.GetOutputPort("velocity"), lag.GetInputPort("velocity"))
             builder.Connect(lag.GetOutputPort("damping"), admittance.GetInputPort("damping_floor"))

@@ -90,6 +90,16 @@ the true port's sum of Hannaford and Ryu's eq 7 up to the sensor's noise (whose 
 telescope in the sum), where the lag term tau_l (f_k - f_{k-1}) . v_k is a first-order
 approximation that drifts by a few per cent of the energy exchanged.
 
+With `need_stored_energy` the energy sign counts what the admittance holds: W_k - H_k < -E_on,
+H = (k_m |xi'|^2 + k_k |xi|^2) / 2 eq 10's stored energy (Ferraguti et al. 2019's H). Eq 10 is
+passive from the force read to xi' (its own damping dissipates, H stores), so a port that has
+given back more than its admittance holds has had energy generated between the two: the inner
+loop, the sample, a lag the force read leaves. W alone goes below zero only once the port has
+given back everything the hand put in; W - H goes there as soon as what the loop generates
+exceeds what eq 10's damping has dissipated. With `adaptive_law` false the adaptive law's index
+no longer raises the damping (it is still computed and logged): b_req and the need-driven term
+alone.
+
 With `contact_observer` (station/diagram.py) the force the admittance reads gains what a
 momentum observer of the whole external force sees beyond the force read: f_read + f_ext_hat -
 L f_read, L the observer's own first-order lag 1/K_O. A tool on a table with the human's force
@@ -158,6 +168,10 @@ class LagDampingParams:
         the sensor's filter was given (its recursion inverted, module docstring) in place of the
         lag term; needs the sensor sampled at the controller's rate; false (the default): the
         lag term.
+    need_stored_energy: the energy sign is W - H below -E_on, H eq 10's stored energy (module
+        docstring); false (the default): W below -E_on. Needs need_damping_ratio > 0.
+    adaptive_law: the adaptive law's index (admittance.adaptive) raises the damping above b_req;
+        false: it does not (the index is still computed and logged).
     """
 
     safety_factor: float = 2.0
@@ -177,6 +191,8 @@ class LagDampingParams:
     hold_estimate: bool = False
     hand_damping: float = 0.0
     sensor_energy: bool = False
+    need_stored_energy: bool = False
+    adaptive_law: bool = True
 
     def validate(self, prefix: str) -> None:
         require_positive(f"{prefix}.safety_factor", self.safety_factor)
@@ -194,6 +210,9 @@ class LagDampingParams:
                                                        f"got {self.need_torque}")
         require_nonnegative(f"{prefix}.need_energy", self.need_energy)
         require_nonnegative(f"{prefix}.hand_damping", self.hand_damping)
+        if self.need_stored_energy and not self.need_damping_ratio > 0:
+            raise ConfigError(f"{prefix}.need_stored_energy", "needs need_damping_ratio > 0 (it is the need-driven "
+                                                               "term's energy sign)")
 
 
 def sensor_lag(cutoff_hz: float, rate_hz: float) -> float:
@@ -303,7 +322,8 @@ class LagDamping(LeafSystem):
     axis's (k_m, k_b, k_k) and `servo` the inner loop (None: exact tracking); the state gains
     the gate (1 while the model is unstable at K_hat), output `lag_counts`. With a `sensor_pole`
     (the F/T sensor's a, params.sensor_energy) and the need-driven term the energy sign sums the
-    sensor's inverted filter and the state gains v_{k-1} (d).
+    sensor's inverted filter and the state gains v_{k-1} (d). With params.need_stored_energy (and
+    the need-driven term) input `stored_energy` (1), J: eq 10's H (VariableAdmittance's output).
     """
 
     def __init__(self, d: int, period: float, lag: float, params: LagDampingParams, mass: float = 0.0,
@@ -346,6 +366,7 @@ class LagDamping(LeafSystem):
             self._plant_state = self.DeclareVectorInputPort("plant_state", self._nq + n) if n else None
             m = self._torque_limit.size
             self._torque = self.DeclareVectorInputPort("torque", m) if m else None
+            self._stored = self.DeclareVectorInputPort("stored_energy", 1) if params.need_stored_energy else None
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         ticket = {self.discrete_state_ticket(self._state)}
         self.DeclareVectorOutputPort("damping", 1, lambda c, o: o.SetAtIndex(0, self._damping(c)),
@@ -388,7 +409,8 @@ class LagDamping(LeafSystem):
                 energy = x[3 + d] + self.period * float(given @ x[self._velocity_index: self._velocity_index + d])
             joints = self._plant_state.Eval(context)[self._nq:] if self._plant_state is not None else np.zeros(0)
             torque = self._torque.Eval(context) if self._torque is not None else np.zeros(0)
-            signs = need_signs(joints, self._limit, torque, self._torque_limit, energy, self.params)
+            held = float(self._stored.Eval(context)[0]) if self._stored is not None else 0.0
+            signs = need_signs(joints, self._limit, torque, self._torque_limit, energy - held, self.params)
             state.append([energy, 1.0 if any(signs) else 0.0])
         if self._gate:
             state.append([1.0 if self.model_unstable(k) else 0.0])

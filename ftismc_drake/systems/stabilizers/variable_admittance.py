@@ -114,12 +114,17 @@ class VariableAdmittance(LeafSystem):
         xddot_r = xddot_d + xi'' - 2 w c' - w^2 c (delta not fed forward). xi is eq 10's as before.
     Output `reference`: [x_r; xdot_r; xddot_r] (3d), as `AdmittanceFilter`'s.
     Output `gains`: [k_m (d); k_b (d)], kg and N s/m.  Output `tank`: T (1), J (0 without tank).
+    Output `stored_energy` (1), J, with stored_energy=True: eq 10's H = (k_m |xi'|^2 + k_k |xi|^2) / 2
+        per axis, summed (the offset c not counted: it is not eq 10's).
+    With use_index=False the index is not read (the law's damping target stays the nominal one,
+    as below the critical index): lag_damping without the adaptive law.
     Continuous state [xi; xi_dot] (2d) [; c; c_dot (2d) with return_rate], zero; discrete
     state [k_m (d); k_b (d); T].
     """
 
     def __init__(self, mass, damping, stiffness, period: float, params: AdaptiveParams,
-                 tank: EnergyTankParams | None = None, damping_floor: bool = False, return_rate: float = 0.0):
+                 tank: EnergyTankParams | None = None, damping_floor: bool = False, return_rate: float = 0.0,
+                 stored_energy: bool = False, use_index: bool = True):
         super().__init__()
         self.mass0, self.damping0, self.stiffness = (np.asarray(a, dtype=float) for a in (mass, damping, stiffness))
         d = self.mass0.size
@@ -135,6 +140,7 @@ class VariableAdmittance(LeafSystem):
             tank.validate("VariableAdmittance.tank")
         self.period, self.params, self.tank = float(period), params, tank
         self._d = d
+        self.use_index = bool(use_index)
         self._desired = self.DeclareVectorInputPort("desired", 3 * d)
         self._force = self.DeclareVectorInputPort("force", d)
         self._index = self.DeclareVectorInputPort("index", 1)
@@ -153,6 +159,16 @@ class VariableAdmittance(LeafSystem):
                                      prerequisites_of_calc=ticket)
         self.DeclareVectorOutputPort("tank", 1, lambda c, o: o.SetAtIndex(0, c.get_discrete_state(self._gains)[2 * d]),
                                      prerequisites_of_calc=ticket)
+        if stored_energy:
+            self.DeclareVectorOutputPort("stored_energy", 1, lambda c, o: o.SetAtIndex(0, self.stored_energy(c)),
+                                         prerequisites_of_calc={self.all_state_ticket()})
+
+    def stored_energy(self, context: Context) -> float:
+        """Eq 10's H = sum over the axes of (k_m xi'^2 + k_k xi^2) / 2, J (Ferraguti et al. 2019's H)."""
+        d = self._d
+        x = context.get_continuous_state_vector().CopyToVector()
+        mass = context.get_discrete_state(self._gains).value()[:d]
+        return 0.5 * float(mass @ x[d: 2 * d] ** 2 + self.stiffness @ x[:d] ** 2)
 
     def _accel(self, context: Context) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         d = self._d
@@ -194,8 +210,8 @@ class VariableAdmittance(LeafSystem):
         mass, damping, tank = g[:d], g[d: 2 * d], g[2 * d]
         xi_dot = context.get_continuous_state_vector().CopyToVector()[d: 2 * d]
         floor = float(self._floor.Eval(context)[0]) if self._floor is not None else 0.0
-        damping = adapt_damping(damping, self.damping0, float(self._index.Eval(context)[0]), self.period, self.params,
-                                floor)
+        index = float(self._index.Eval(context)[0]) if self.use_index else 0.0
+        damping = adapt_damping(damping, self.damping0, index, self.period, self.params, floor)
         new_mass = self.mass0 * damping / self.damping0 if self.params.scale_mass else self.mass0
         if self.tank is not None:
             tank, mass = tank_step(tank, mass, new_mass, damping, xi_dot, self.period, self.tank)
