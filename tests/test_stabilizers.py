@@ -405,6 +405,8 @@ def test_need_signs_on_both_sides_of_each_threshold():
     assert need_signs(np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0), 0.0, p) == (False, False, False)
     off = LagDampingParams(need_damping_ratio=1.0, need_joint_speed=0.0)  # the joint-speed sign off
     assert need_signs(np.array([1.99, 0.0]), *calm[1:], off)[0] is False
+    no_torque = LagDampingParams(need_damping_ratio=1.0, need_torque=0.0)  # the torque sign off
+    assert need_signs(calm[0], v_lim, np.array([0.0, -12.5]), t_lim, -0.9e-3, no_torque) == (False, False, False)
 
 
 def test_need_driven_ratio_hand_worked_engaged_and_not():
@@ -460,7 +462,7 @@ def test_need_driven_term_off_leaves_the_system_as_it_was():
     context = off.CreateDefaultContext()
     assert context.num_discrete_state_groups() == 1 and context.get_discrete_state(0).size() == 4
     for name, bad in (("need_damping_ratio", -0.1), ("need_joint_speed", 1.5), ("need_joint_speed", -0.1),
-                      ("need_torque", 0.0), ("need_torque", 1.1), ("need_energy", -1e-3)):
+                      ("need_torque", -0.1), ("need_torque", 1.1), ("need_energy", -1e-3)):
         with pytest.raises(ConfigError, match=name):
             LagDampingParams(**{name: bad}).validate("lag_damping")
     with pytest.raises(ValueError, match="torque_limit"):

@@ -320,16 +320,17 @@ def lag_model(scenario: Scenario, model_plant: MultibodyPlant, model_task: TaskS
 def need_limits(scenario: Scenario, model_plant: MultibodyPlant) -> dict:
     """With lag_damping.need_damping_ratio, the joint velocity and torque limits its signs read:
     arm.velocity_limit and arm.torque_limit, else the controller's model's own (a robot's
-    controller knows its arm's); a limit infinite on every joint is no sign."""
+    controller knows its arm's); a limit infinite on every joint, or a sign set to 0, is no sign."""
     if not scenario.admittance.lag_damping.need_damping_ratio > 0:
         return {}
     a, model = scenario.arm, model_limits(model_plant)
     velocity = tuple(float(v) for v in a.velocity_limit) or tuple(model.velocity)
     torque = tuple(float(v) for v in a.torque_limit) or tuple(model.torque)
-    speed_sign = scenario.admittance.lag_damping.need_joint_speed > 0 and np.any(np.isfinite(velocity))
+    lag = scenario.admittance.lag_damping
+    speed_sign = lag.need_joint_speed > 0 and np.any(np.isfinite(velocity))
     return {"velocity_limit": velocity if speed_sign else (),
             "num_positions": model_plant.num_positions(),
-            "torque_limit": torque if np.any(np.isfinite(torque)) else ()}
+            "torque_limit": torque if np.any(np.isfinite(torque)) and lag.need_torque > 0 else ()}
 
 
 def add_contact_observer(builder: DiagramBuilder, scenario: Scenario, force_port: OutputPort, station: StationPorts,

@@ -44,7 +44,7 @@ With a need-driven ratio zeta_n > 0 (`need_damping_ratio`), the ratio term is en
 measured sign of trouble is present, so the loops that never show one keep the damping they had:
 
     engaged_k = (max_i |qdot_i| / qdot_max_i > r_on) or (max_i |tau_i| / tau_max_i > s_on) or (W_k < -E_on)
-    (the first only with r_on > 0)
+    (the first only with r_on > 0, the second only with s_on > 0)
     zeta_k    = max(zeta_min, zeta_n if engaged_k else 0)
 
 the first sign the arm's joint speeds against their limits, before the robot's own velocity
@@ -139,7 +139,7 @@ class LagDampingParams:
     need_joint_speed: r_on, the share of a joint's velocity limit (0 <= r_on <= 1) above which the
         arm's joint speed is a sign of need; 0 (the default): not a sign (docs/stability.md: on
         the Panda it fires in loops that were stable without it).
-    need_torque: s_on, the share of a joint's torque limit (0 < s_on <= 1) above which the
+    need_torque: s_on, the share of a joint's torque limit (0 <= s_on <= 1; 0: not a sign) above which the
         controller's torque command is a sign of need.
     need_energy: E_on, J (>= 0): the port's observed energy below -E_on is a sign of need.
     model_gate: the lag term gamma tau_l K_hat counts only while the coupled linear model (module
@@ -205,8 +205,8 @@ class LagDampingParams:
         if not 0.0 <= self.need_joint_speed <= 1.0:
             raise ConfigError(f"{prefix}.need_joint_speed", f"must be in [0, 1] (a share of the velocity limit; "
                                                             f"0: off), got {self.need_joint_speed}")
-        if not 0.0 < self.need_torque <= 1.0:
-            raise ConfigError(f"{prefix}.need_torque", f"must be in (0, 1] (a share of the torque limit), "
+        if not 0.0 <= self.need_torque <= 1.0:
+            raise ConfigError(f"{prefix}.need_torque", f"must be in [0, 1] (a share of the torque limit; 0: off), "
                                                        f"got {self.need_torque}")
         require_nonnegative(f"{prefix}.need_energy", self.need_energy)
         require_nonnegative(f"{prefix}.hand_damping", self.hand_damping)
@@ -303,7 +303,7 @@ def need_signs(joint_velocity: np.ndarray, velocity_limit: np.ndarray, torque: n
     limit, the observed energy below -E_on): the module docstring's signs of need. An infinite
     limit is never approached; empty arrays show no sign."""
     fast = params.need_joint_speed > 0 and bool(np.any(np.abs(joint_velocity) / velocity_limit > params.need_joint_speed))
-    clipped = bool(np.any(np.abs(torque) / torque_limit > params.need_torque))
+    clipped = params.need_torque > 0 and bool(np.any(np.abs(torque) / torque_limit > params.need_torque))
     return fast, clipped, bool(energy < -params.need_energy)
 
 
