@@ -150,3 +150,9 @@ def test_the_boundaries_script_brackets_the_models_boundary():
     assert coupled_loop_unstable(k, 20.0, 20.0, 100.0, lag, 1e-3, hand_damping=5.0)
     assert not coupled_loop_unstable(k / step, 20.0, 20.0, 100.0, lag, 1e-3, hand_damping=5.0)
     assert 3400.0 < k < 3500.0
+
+
+def test_sensor_energy_refuses_a_contact_observer_by_name():
+    with pytest.raises(ConfigError, match=r"sensor_energy.*contact_observer"):
+        sensor_scenario("{admittance: {lag_damping: {contact_observer: true}}}").validate()
+    sensor_scenario("{admittance: {lag_damping: {contact_observer: true, sensor_energy: false}}}").validate()

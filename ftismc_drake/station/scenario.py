@@ -724,6 +724,9 @@ class Scenario:
             raise ConfigError("admittance.lag_damping.contact_observer", f"needs sensing.force truth or sensor (the "
                               f"{self.sensing.force!r} estimate already holds the whole external force)")
         lag_damping, sensor = self.admittance.lag_damping, self.sensing.sensor
+        if lag_damping.sensor_energy and lag_damping.contact_observer and self.sensing.force == "sensor":
+            raise ConfigError("admittance.lag_damping.sensor_energy", "cannot go with contact_observer (the force read "
+                              "is then the sensor's plus the contact observer's, which the sensor's inverse does not undo)")
         if lag_damping.sensor_energy and self.sensing.force == "sensor" and sensor.rate_hz != self.control.rate_hz:
             raise ConfigError("admittance.lag_damping.sensor_energy", f"needs sensing.sensor.rate_hz equal to "
                               f"control.rate_hz (the inverse pairs their samples), got {sensor.rate_hz} and "
