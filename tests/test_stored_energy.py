@@ -108,3 +108,32 @@ def test_the_stored_energy_sign_comes_before_the_port_gives_energy_back():
     assert 1.05 < first(plain) < 1.2 and 0.9 < first(stored) < 1.05
     assert plain.summary["certificate"]["passivity_margin_J"] < -0.01
     assert stored.summary["certificate"]["passivity_margin_J"] > -1e-3
+
+
+def test_chatter_drain_script_reads_a_steady_arm_as_no_fast_motion_and_its_energies(tmp_path, capsys, monkeypatch):
+    import importlib.util
+    import sys
+
+    spec = importlib.util.spec_from_file_location("chatter_drain", "scripts/chatter_drain.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    # The paper's arm turning its first joint at a steady 0.1 rad/s under a steady 2 N along x: the fast part
+    # is 0, the certificate's energy is f . J v t, the hand's damping B_h |J v|^2 t.
+    scenario = load_scenario("paper.yaml")
+    t = np.arange(0.0, 10.0005, 1e-3)
+    q = np.tile(np.asarray(scenario.arm.q0, dtype=float)[:, None], (1, t.size))
+    v = np.zeros_like(q)
+    v[0] = 0.1
+    f = np.tile([[2.0], [0.0]], (1, t.size))
+    np.savez(tmp_path / "log.npz", t=t, q=q, v=v, x=np.zeros((2, t.size)), f_e=f)
+    monkeypatch.setattr(sys, "argv", ["chatter_drain.py", str(tmp_path)])
+    script.main()
+    rows = [line.split("|")[1:-1] for line in capsys.readouterr().out.splitlines()[2:]]
+    cell = cell_scenario(scenario, Cell("ismc_bsp", 300.0, 20.0, 20.0, "truth", "none"), StudySpec(duration=10.0))
+    jv = build_diagram(cell, "ismc_bsp").kinematics.jacobian(q[:, 0]) @ v[:, 0]
+    last = [float(c) for c in rows[-1]]
+    assert last[0] == pytest.approx(10.0)
+    assert last[1] == pytest.approx(float(f[:, 0] @ jv) * 10.0, abs=1e-4)
+    assert last[2] == 0.0                                   # the position never moved
+    assert last[3] == pytest.approx(10.0 * float(jv @ jv) * 10.0, abs=1e-4)
+    assert all(float(r[4]) == 0.0 for r in rows)
