@@ -62,8 +62,9 @@ def energy_after(pole: float | None, lag: float, duration: float) -> tuple[float
     paired) with a noiseless sensor at 1 kHz between a sine force and a sine port velocity."""
     h, d = 1e-3, 2
     builder = DiagramBuilder()
-    force = builder.AddSystem(Sine([40.0, 25.0], [2 * np.pi * 3.0, 2 * np.pi * 5.0], [0.3, 1.1], d))
-    velocity = builder.AddSystem(Sine([0.2, 0.3], [2 * np.pi * 3.0, 2 * np.pi * 5.0], [1.0, 0.2], d))
+    omega = np.array([2 * np.pi * 3.0, 2 * np.pi * 5.0])
+    force = builder.AddSystem(Sine(np.array([40.0, 25.0]), omega, np.array([0.3, 1.1])))
+    velocity = builder.AddSystem(Sine(np.array([0.2, 0.3]), omega, np.array([1.0, 0.2])))
     sensor = builder.AddSystem(ForceTorqueSensor(1000.0, np.zeros(d), np.zeros(d), 30.0, 0))
     stabilizer = builder.AddSystem(LagDamping(d, h, lag, LagDampingParams(need_damping_ratio=1.0), 20.0,
                                               sensor_pole=pole))
