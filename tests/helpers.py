@@ -19,6 +19,17 @@ def run_built(scenario, controller, duration):
     return built, sim, collect_logs(built, ctx)
 
 
+def run_map_cell(scenario_file, cell, settings, duration):
+    """A stability-map cell (studies.stability.cell_scenario: the arm at rest, the human model)
+    of `scenario_file` with `settings` as its --set-stabilized YAML, simulated for `duration` s."""
+    from ftismc_drake.runs.simulate import simulate
+    from ftismc_drake.station.scenario import load_scenario
+    from ftismc_drake.studies.stability import StudySpec, cell_scenario
+
+    spec = StudySpec(duration=duration, stabilized_overrides=(settings,))
+    return simulate(cell_scenario(load_scenario(scenario_file), cell, spec), cell.controller)
+
+
 def task_errors(built, logs):
     """e = x - x_r and edot = J v - xdot_r at every logged sample (true arm)."""
     kin = built.kinematics

@@ -8,16 +8,17 @@ grid these settings were measured on is in docs/stability.md (eighth session).
 
 import numpy as np
 import pytest
+from helpers import run_map_cell
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Sine
 
-from ftismc_drake.runs.simulate import simulate
 from ftismc_drake.station.diagram import sensor_pole
 from ftismc_drake.station.scenario import apply_overrides, load_scenario
-from ftismc_drake.studies.stability import Cell, StudySpec, cell_scenario
+from ftismc_drake.studies.stability import Cell
 from ftismc_drake.systems.sensing.force_sensor import ForceTorqueSensor, low_pass_pole
-from ftismc_drake.systems.stabilizers.lag_damping import LagDamping, LagDampingParams, Servo, coupled_loop_unstable
+from ftismc_drake.systems.stabilizers.lag_damping import (LagDamping, LagDampingParams, Servo, coupled_loop_unstable,
+                                                          sensor_lag)
 from ftismc_drake.util.validation import ConfigError
 
 TAU, KM, KB, KK = 0.02, 20.0, 20.0, 100.0
@@ -51,7 +52,7 @@ def test_hand_damping_only_moves_the_boundary_up_and_zero_is_the_pure_spring():
 def test_the_sensors_lag_boundary_at_3000_n_per_m_is_crossed_by_five_n_s_per_m():
     # The F/T sensor's 6.32 ms (30 Hz, 1 kHz) on (20, 20): unstable at 3000 N/m as a pure spring,
     # stable with B_lo = 5 N s/m up to 3443 N/m (docs/stability.md, eighth session).
-    lag = 1e-3 / (1 - low_pass_pole(30.0, 1e-3)) + 0.5e-3
+    lag = sensor_lag(30.0, 1000.0)
     assert coupled_loop_unstable(3000.0, 20.0, 20.0, 100.0, lag, 1e-3)
     assert not coupled_loop_unstable(3000.0, 20.0, 20.0, 100.0, lag, 1e-3, hand_damping=5.0)
     assert coupled_loop_unstable(3600.0, 20.0, 20.0, 100.0, lag, 1e-3, hand_damping=5.0)
@@ -83,8 +84,7 @@ def energy_after(pole: float | None, lag: float, duration: float) -> tuple[float
 
 
 def test_sensor_energy_is_the_true_ports_sum_where_the_lag_term_drifts():
-    pole = low_pass_pole(30.0, 1e-3)
-    lag = 1e-3 / (1 - pole) + 0.5e-3
+    pole, lag = low_pass_pole(30.0, 1e-3), sensor_lag(30.0, 1000.0)
     inverted, true = energy_after(pole, lag, 0.7)
     assert abs(true) > 0.5                               # a sum far from zero, not a cancellation
     assert inverted == pytest.approx(true, rel=1e-9)
@@ -121,15 +121,14 @@ def run_ur5_sensor_cell(stabilizer: str, hand_damping: float, duration: float = 
     settings = ("{control: {admittance_anti_windup: true}, admittance: {adaptive: {critical_index: 4.5}, lag_damping: "
                 "{need_damping_ratio: 1.0, model_gate: true, estimate_drift: true, hold_estimate: true, "
                 "sensor_lag: true, hand_damping: %r}}}" % hand_damping)
-    cell = Cell("ismc_bsp", 3000.0, 20.0, 20.0, "sensor", stabilizer)
-    return simulate(cell_scenario(load_scenario("ur5.yaml"), cell,
-                                  StudySpec(duration=duration, stabilized_overrides=(settings,))), "ismc_bsp")
+    return run_map_cell("ur5.yaml", Cell("ismc_bsp", 3000.0, 20.0, 20.0, "sensor", stabilizer), settings, duration)
 
 
 def test_a_five_n_s_per_m_hand_keeps_the_sensor_cells_gate_shut_at_3000_n_per_m():
     # The pure spring's model (boundary 2750 N/m) opens the gate on an estimate of about 3000 N/m
     # from 0.92 s and raises the damping; with B_lo = 5 (boundary 3443) it stays shut and the
-    # admittance keeps its own 20 N s/m, as the run without a stabilizer does.
+    # admittance keeps its own 20 N s/m, as the run without a stabilizer does. Measured: largest
+    # estimate 2991.5 and 2995.5 N/m, damping 37.8 and 20 N s/m, the same for q0 offsets up to 3e-12 rad.
     spring, damped = run_ur5_sensor_cell("lag_damping", 0.0), run_ur5_sensor_cell("lag_damping", 5.0)
     assert spring.logs["lag_stiffness"].max() == pytest.approx(damped.logs["lag_stiffness"].max(), rel=0.05)
     assert 2750.0 < damped.logs["lag_stiffness"].max() < 3443.0
@@ -145,7 +144,7 @@ def test_the_boundaries_script_brackets_the_models_boundary():
     spec = importlib.util.spec_from_file_location("hand_damping_boundaries", "scripts/hand_damping_boundaries.py")
     script = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(script)
-    lag = 1e-3 / (1 - low_pass_pole(30.0, 1e-3)) + 0.5e-3
+    lag = sensor_lag(30.0, 1000.0)
     k = script.boundary(20.0, 20.0, lag, 5.0)
     step = (1e6 / 10.0) ** (1 / 3999)  # the grid's ratio between neighbours
     assert coupled_loop_unstable(k, 20.0, 20.0, 100.0, lag, 1e-3, hand_damping=5.0)

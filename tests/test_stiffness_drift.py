@@ -9,11 +9,11 @@ import math
 
 import numpy as np
 import pytest
+from helpers import run_map_cell
 from pydrake.systems.analysis import Simulator
 
-from ftismc_drake.runs.simulate import SimulationResult, simulate
-from ftismc_drake.station.scenario import load_scenario
-from ftismc_drake.studies.stability import Cell, StudySpec, cell_scenario
+from ftismc_drake.runs.simulate import SimulationResult
+from ftismc_drake.studies.stability import Cell
 from ftismc_drake.systems.stabilizers.lag_damping import LagDamping, LagDampingParams, stiffness_step
 
 H = 1e-3
@@ -24,9 +24,7 @@ def run_ur5_cell(duration: float, options: str) -> SimulationResult:
     map's stabilized settings and lag_damping `options` (YAML mapping entries)."""
     settings = ("{control: {admittance_anti_windup: true}, admittance: {lag_damping: "
                 "{need_damping_ratio: 1.0, model_gate: true, %s}}}" % options)
-    cell = Cell("ismc_bsp", 10000.0, 5.0, 20.0, "observer", "lag_damping")
-    scenario = cell_scenario(load_scenario("ur5.yaml"), cell, StudySpec(duration=duration, stabilized_overrides=(settings,)))
-    return simulate(scenario, "ismc_bsp")
+    return run_map_cell("ur5.yaml", Cell("ismc_bsp", 10000.0, 5.0, 20.0, "observer", "lag_damping"), settings, duration)
 
 
 def run_estimate(increments: np.ndarray, velocities: np.ndarray, params: LagDampingParams, drift: bool) -> float:

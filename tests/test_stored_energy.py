@@ -7,9 +7,9 @@ the plain energy sign comes too late; the grid is in docs/stability.md (eighth s
 
 import numpy as np
 import pytest
+from helpers import run_map_cell
 from pydrake.systems.analysis import Simulator
 
-from ftismc_drake.runs.simulate import simulate
 from ftismc_drake.station.diagram import build_diagram
 from ftismc_drake.station.scenario import apply_overrides, load_scenario
 from ftismc_drake.studies.stability import Cell, StudySpec, cell_scenario
@@ -95,9 +95,7 @@ def run_paper_cell(stored: bool, duration: float = 1.4):
     """The paper's ismc_bsp cell with the true force at 10000 N/m on (20, 20), the law off."""
     settings = ("{admittance: {lag_damping: {need_damping_ratio: 1.0, estimate_drift: true, hold_estimate: true, "
                 "adaptive_law: false, need_stored_energy: %s}}}" % ("true" if stored else "false"))
-    cell = Cell("ismc_bsp", 10000.0, 20.0, 20.0, "truth", "lag_damping")
-    return simulate(cell_scenario(load_scenario("paper.yaml"), cell,
-                                  StudySpec(duration=duration, stabilized_overrides=(settings,))), "ismc_bsp")
+    return run_map_cell("paper.yaml", Cell("ismc_bsp", 10000.0, 20.0, 20.0, "truth", "lag_damping"), settings, duration)
 
 
 def test_the_stored_energy_sign_comes_before_the_port_gives_energy_back():
