@@ -248,7 +248,7 @@ def admittance_filter(scenario: Scenario, sampled: bool = False) -> System:
         return VariableAdmittance(adm.mass, adm.damping, adm.stiffness, period,
                                   dataclasses.replace(adm.adaptive, scale_mass=False), damping_floor=True,
                                   return_rate=shortfall, use_index=lag.adaptive_law,
-                                  stored_energy=lag.need_stored_energy and lag.need_damping_ratio > 0)
+                                  stored_energy=lag.need_stored_energy)
     return AdmittanceFilter(adm.mass, adm.damping, adm.stiffness, period if sampled else 0.0)
 
 
