@@ -6,6 +6,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from ftismc_drake.runs.compliance import (
+    IDEAL_ACCURACY,
     compliance_scores,
     contact_mask,
     estimate_delay,
@@ -92,6 +93,27 @@ def test_compliance_scores_against_an_independent_recomputation(window_start):
     assert no_touch["compliance_rmse"] == pytest.approx(rms(x - x_d, after), rel=1e-12)
     late = compliance_scores(t, x, x_r, x_d, force, MASS, DAMPING, STIFFNESS, 5.0)
     assert late["compliance_rmse"] == [None, None] and late["reference_compliance_rmse"] == [None, None]
+
+
+def test_total_compliance_drives_eq_10_by_the_human_and_the_environment():
+    t, force, x, x_r, x_d = contact_case()
+    table = np.zeros_like(force)
+    table[1, t > 0.6] = 9.0  # the table pushes back on axis 2 from 0.6 s
+    scores = compliance_scores(t, x, x_r, x_d, force, MASS, DAMPING, STIFFNESS, 0.5, table)
+    after = t >= 0.5
+    rms = lambda e: list(np.sqrt(np.mean(e[:, after] ** 2, axis=1)))  # noqa: E731
+    assert scores["compliance_rmse_total"] == pytest.approx(rms(x - x_d - scipy_offset(t, force + table)), rel=1e-6)
+    # Axis 1 feels no table force, so its score is compliance_rmse's (to the integration's
+    # IDEAL_ACCURACY: the step control is shared by both axes); axis 2's is not.
+    assert scores["compliance_rmse_total"][0] == pytest.approx(scores["compliance_rmse"][0], rel=10 * IDEAL_ACCURACY)
+    assert scores["compliance_rmse_total"][1] != pytest.approx(scores["compliance_rmse"][1], rel=1e-2)
+    untouched = compliance_scores(t, x, x_r, x_d, force, MASS, DAMPING, STIFFNESS, 0.5, 0.0 * table)
+    assert untouched["compliance_rmse_total"] == pytest.approx(untouched["compliance_rmse"], rel=1e-12)
+    # A tool held where eq 10 puts it under both forces scores zero on the total, not on the human's.
+    held = x_d + ideal_admittance_offset(t, force + table, MASS, DAMPING, STIFFNESS)
+    exact = compliance_scores(t, held, x_r, x_d, force, MASS, DAMPING, STIFFNESS, 0.5, table)
+    assert max(exact["compliance_rmse_total"]) < 1e-15 < exact["compliance_rmse"][1]
+    assert "compliance_rmse_total" not in compliance_scores(t, x, x_r, x_d, force, MASS, DAMPING, STIFFNESS, 0.5)
 
 
 def test_force_scores_window_runs_from_first_to_last_contact_sample():

@@ -72,6 +72,25 @@ def test_static_penetration_under_a_known_push_is_force_over_stiffness(stiffness
     assert r.summary["contact_onsets"][0] > 0.1
 
 
+def test_compliance_on_the_table_counts_the_table_force():
+    # The static push above: the arm rests on the table under a 10 N push. Eq 10 on the push
+    # alone puts the tool 10 N / 100 N/m = 0.1 m inside the table; eq 10 on the push and the
+    # table's force (which holds it) keeps it where it is (compliance_rmse_total).
+    from ftismc_drake.runs.compliance import compliance_scores
+
+    s = table(1e4, extra=", disturbance: {enabled: false}, mismatch: {joint_friction: [1.0, 1.0]}, "
+                         "human: {t_on: 0.1, ramp: 0.3, t_off: 3.0}, safety: {preflight: false}")
+    r = simulate(s, gravity_compensation, duration=1.5)
+    logs, a = r.logs, s.admittance
+    human, total = r.summary["compliance_rmse"], r.summary["compliance_rmse_total"]
+    assert human[1] > 0.1 and total[1] < 0.02 * human[1]
+    # The task axes are x and z: the contact log's rows 0 and 2 (row 1, y, is zero here).
+    again = compliance_scores(logs["t"], logs["x"], logs["x_r"], logs["x_d"], logs["f_e"], a.mass, a.damping,
+                              a.stiffness, s.metrics.rmse_after, logs["contact"][[0, 2]])
+    assert again["compliance_rmse_total"] == total
+    assert np.all(logs["contact"][1] == 0.0) and np.any(logs["contact"][0] != 0.0)
+
+
 def test_no_contact_when_the_table_is_below_the_workspace():
     # The paper's arm reaches 0.6 m from its base at z = 0: a table top at -1 m is never met,
     # and the run is the one without a table, sample for sample.

@@ -9,7 +9,7 @@ from pydrake.systems.analysis import Simulator
 from ftismc_drake.cli import main
 from ftismc_drake.station.diagram import build_diagram
 from ftismc_drake.station.scenario import apply_overrides, load_scenario
-from ftismc_drake.studies.stability import Cell, StudySpec, cell_overrides, read_rows
+from ftismc_drake.studies.stability import Cell, StudySpec, cell_overrides, read_rows, row
 from ftismc_drake.systems.stabilizers.anti_windup import ClippedAcceleration
 from ftismc_drake.util.validation import ConfigError
 
@@ -69,6 +69,16 @@ def test_cell_overrides_make_the_documented_cell():
     assert s.admittance.damping == [80.0] * 3 and s.admittance.stabilizer == "energy_tank"
     assert s.sensing.force == "sensor" and s.sensing.sensor.bias == [0.0] * 3
     s.validate()
+
+
+def test_the_budgets_compliance_is_the_total_one_on_a_table_and_the_human_one_elsewhere():
+    cell = Cell("ctc", 3000.0, 20.0, 20.0, "truth", "none")
+    s = load_scenario("paper.yaml")
+    free = {"compliance_rmse": [0.003, 0.004], "certificate": {}}
+    assert row(cell, s, free)["compliance_rmse_mm"] == pytest.approx(5.0)
+    table = {**free, "compliance_rmse_total": [0.0, 0.012]}
+    assert row(cell, s, table)["compliance_rmse_mm"] == pytest.approx(12.0)
+    assert row(cell, s, {**free, "compliance_rmse_total": [None, 0.012]})["compliance_rmse_mm"] == pytest.approx(12.0)
 
 
 def test_study_spec_refuses_bad_axes_by_option():

@@ -4,6 +4,11 @@ The admittance filter (eq 10) turns the force it reads into the reference x_r; t
 feels the end effector x. Two gaps matter: the force the robot read against the true one
 (sensing), and x against the response the ideal admittance would give to the TRUE force,
 x_ideal = x_d + xi_true with k_m xi'' + k_b xi' + k_k xi = f_true (compliance).
+
+Touching an environment (a table), the tool feels the table's force too, and the admittance
+ought to render it as it renders the human's: x_total = x_d + xi with eq 10 driven by the true
+human force plus the environment's force on the tool (compliance_rmse_total). Off contact the
+two are the same; eq 10 on the human's force alone would go through the table.
 """
 
 from __future__ import annotations
@@ -89,16 +94,22 @@ def force_scores(t: np.ndarray, truth: np.ndarray, read: np.ndarray) -> dict:
 
 
 def compliance_scores(t: np.ndarray, x: np.ndarray, x_r: np.ndarray, x_d: np.ndarray, truth: np.ndarray,
-                      mass, damping, stiffness, window_start: float) -> dict:
+                      mass, damping, stiffness, window_start: float, environment: np.ndarray | None = None) -> dict:
     """compliance_rmse: RMSE of x - x_ideal per axis from window_start (m);
     reference_compliance_rmse: the same for x_r (what the sensing alone cost);
-    compliance_rmse_contact: x - x_ideal over the contact samples."""
+    compliance_rmse_contact: x - x_ideal over the contact samples;
+    with `environment` (the environment's force on the tool in task coordinates, N, d x k),
+    compliance_rmse_total: x - x_total from window_start, eq 10 on truth + environment."""
     x_ideal = x_d + ideal_admittance_offset(t, truth, mass, damping, stiffness)
     after = t >= window_start
     contact = contact_mask(truth)
     floats = lambda e: [None if np.isnan(v) else float(v) for v in rmse(e)]  # noqa: E731
-    return {
+    out = {
         "compliance_rmse": floats((x - x_ideal)[:, after]),
         "reference_compliance_rmse": floats((x_r - x_ideal)[:, after]),
         "compliance_rmse_contact": floats((x - x_ideal)[:, contact]) if np.any(contact) else None,
     }
+    if environment is not None:
+        x_total = x_d + ideal_admittance_offset(t, truth + environment, mass, damping, stiffness)
+        out["compliance_rmse_total"] = floats((x - x_total)[:, after])
+    return out

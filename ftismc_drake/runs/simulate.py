@@ -27,6 +27,7 @@ from ftismc_drake.station.diagram import (
 from ftismc_drake.station.scenario import Scenario
 from ftismc_drake.systems.monitor import RUN_FAILURES, ReflexStop, describe
 from ftismc_drake.systems.sensing.faults import STATUS_NAMES
+from ftismc_drake.systems.task_space import AXIS_INDEX
 
 
 @dataclass
@@ -178,8 +179,11 @@ def sensing_summary(scenario: Scenario, logs: RunLog) -> dict:
     adm = scenario.admittance
     out = {"human_source": scenario.human.source, "sensing": scenario.sensing.force}
     out.update(force_scores(t, truth, read))
+    # The table's force on the tool, world -> task axes (ContactForceReader's [f, depth]).
+    environment = (logs["contact"][[AXIS_INDEX[a] for a in scenario.arm.task_axes]]
+                   if "contact" in logs else None)
     out.update(compliance_scores(t, logs["x"], logs["x_r"], logs["x_d"], truth, adm.mass, adm.damping,
-                                 adm.stiffness, scenario.metrics.rmse_after))
+                                 adm.stiffness, scenario.metrics.rmse_after, environment))
     if "sensor_status" in logs:
         out["sensor_faults"] = fault_events(t, logs["sensor_status"][0], scenario.sensing.fault.policy)
     return out

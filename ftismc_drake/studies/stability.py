@@ -167,7 +167,9 @@ def linear_prediction(k_h: float, mass: float, damping: float, stiffness: float,
 def row(cell: Cell, scenario: Scenario, summary: dict) -> dict:
     """A table row of a finished cell."""
     c = summary.get("certificate") or {}
-    compliance = [v for v in (summary.get("compliance_rmse") or []) if v is not None]
+    # On a table the budget's compliance is eq 10 under the table's force too (runs/compliance.py).
+    rendered = summary.get("compliance_rmse_total") or summary.get("compliance_rmse") or []
+    compliance = [v for v in rendered if v is not None]
     linear = ""
     if cell.sensing == "observer":
         o = scenario.sensing.observer
