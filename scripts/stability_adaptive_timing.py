@@ -28,13 +28,9 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from stability_budget_long import cell, compose, ratio  # noqa: E402  (the same composition of a map)
+from stability_budget_long import cell, compose  # noqa: E402  (the same composition of a map)
 
-from ftismc_drake.studies.stability import COMPLIANCE_BUDGET, read_rows  # noqa: E402
-
-
-def within(stabilized: dict, plain: dict) -> bool:
-    return ratio(stabilized, plain) <= COMPLIANCE_BUDGET
+from ftismc_drake.studies.stability import COMPLIANCE_BUDGET, compliance_ratio, read_rows, within_budget  # noqa: E402
 
 
 def stable(r: dict) -> bool:
@@ -59,19 +55,19 @@ def judge(plain: dict, was: dict, rerun: dict) -> dict:
     """One setting on one arm: `rerun` the setting's stabilized rows by cell (a subset of `was`)."""
     now = {**was, **{c: r for c, r in rerun.items() if c in was}}
     pairs = [c for c in was if stable(plain[c])]
-    out = [c for c in pairs if not within(was[c], plain[c])]
+    out = [c for c in pairs if not within_budget(was[c], plain[c])]
     rescued = [c for c in was if not stable(plain[c]) and stable(was[c])]
     lost_stable = [c for c in was if stable(was[c]) and not stable(now[c])]
     lost_certified = [c for c in was if was[c]["certified"] and not now[c]["certified"]]
-    lost_budget = [c for c in pairs if within(was[c], plain[c]) and not within(now[c], plain[c])]
+    lost_budget = [c for c in pairs if within_budget(was[c], plain[c]) and not within_budget(now[c], plain[c])]
     return {"now": now, "rerun": sorted(set(rerun) & set(was), key=str), "out": out, "rescued": rescued,
-            "out_rerun": [c for c in out if c in rerun], "out_within": [c for c in out if within(now[c], plain[c])],
+            "out_rerun": [c for c in out if c in rerun], "out_within": [c for c in out if within_budget(now[c], plain[c])],
             "rescued_rerun": [c for c in rescued if c in rerun],
             "rescued_stable": [c for c in rescued if stable(now[c])],
             "rescued_certified": [c for c in rescued if stable(now[c]) and now[c]["certified"]],
             "lost_stable": lost_stable, "lost_certified": lost_certified, "lost_budget": lost_budget,
             "grid": (sum(stable(r) for r in now.values()), sum(bool(r["certified"]) for r in now.values()),
-                     sum(within(now[c], plain[c]) for c in pairs), len(pairs), len(now))}
+                     sum(within_budget(now[c], plain[c]) for c in pairs), len(pairs), len(now))}
 
 
 def name(c: tuple) -> str:
@@ -80,7 +76,7 @@ def name(c: tuple) -> str:
 
 def entry(r: dict, plain: dict) -> str:
     text = f"{r['verdict']}{'' if r['certified'] else ' (fails)'}"
-    return f"{text}, x {ratio(r, plain):.3g}" if stable(plain) else text
+    return f"{text}, x {compliance_ratio(r, plain):.3g}" if stable(plain) else text
 
 
 SUMMARY = ("setting", "arm", "rerun", "out_pairs", "out_pairs_rerun", "out_pairs_within", "rescued", "rescued_rerun",

@@ -20,7 +20,7 @@ import math
 from pathlib import Path
 
 from ftismc_drake.station.scenario import CertificateConfig
-from ftismc_drake.studies.stability import COMPLIANCE_BUDGET, read_rows
+from ftismc_drake.studies.stability import COMPLIANCE_BUDGET, compliance_ratio, read_rows, within_budget
 
 CELL = ("controller", "sensing", "k_h", "mass", "damping")
 
@@ -39,10 +39,6 @@ def compose(paths: list[str]) -> tuple[dict, dict]:
             if r["stabilizer"] != "none" and cell(r) in stabilized:
                 stabilized[cell(r)] = r
     return plain, stabilized
-
-
-def ratio(stabilized: dict, plain: dict) -> float:
-    return stabilized["compliance_rmse_mm"] / plain["compliance_rmse_mm"]
 
 
 def growth(r: dict) -> float:
@@ -78,14 +74,14 @@ def pairs(maps: list[list[str]], long_paths: list[str]) -> list[dict]:
         plain, stabilized = compose(paths)
         for c in sorted(stabilized, key=str):
             b, a = plain[c], stabilized[c]
-            if b["verdict"] == "unstable" or ratio(a, b) <= COMPLIANCE_BUDGET:
+            if b["verdict"] == "unstable" or within_budget(a, b):
                 continue
             b10 = long_rows.get((arm, "none") + c)
             a10 = long_rows.get((arm, a["stabilizer"]) + c)
             row = {"arm": arm, **dict(zip(CELL, c)),
                    "none_2.5": b["verdict"], "none_last_2.5_mm_s": speed(b), "none_growth_2.5": growth(b),
                    "none_certified_2.5": b["certified"], "stab_2.5": a["verdict"], "stab_last_2.5_mm_s": speed(a),
-                   "stab_certified_2.5": a["certified"], "ratio_2.5": ratio(a, b)}
+                   "stab_certified_2.5": a["certified"], "ratio_2.5": compliance_ratio(a, b)}
             if b10 is None or a10 is None:
                 row.update({"none_10": "not run", "stab_10": "not run"})
             else:
@@ -94,8 +90,8 @@ def pairs(maps: list[list[str]], long_paths: list[str]) -> list[dict]:
                             "none_margin_10_J": b10["passivity_margin_J"], "none_certified_10": b10["certified"],
                             "none_why_10": why_unstable(b10),
                             "stab_10": a10["verdict"], "stab_last_10_mm_s": speed(a10),
-                            "stab_certified_10": a10["certified"], "ratio_10": ratio(a10, b10),
-                            "budget_pair_10": budget, "within_10": budget and ratio(a10, b10) <= COMPLIANCE_BUDGET})
+                            "stab_certified_10": a10["certified"], "ratio_10": compliance_ratio(a10, b10),
+                            "budget_pair_10": budget, "within_10": budget and within_budget(a10, b10)})
             out.append(row)
     return out
 

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ftismc_drake.studies.stability import COMPLIANCE_BUDGET, read_rows
+from ftismc_drake.studies.stability import read_rows, within_budget
 
 
 def key(r: dict) -> tuple:
@@ -28,12 +28,8 @@ def counts(rows: dict, before: dict) -> tuple[int, int, int, int]:
     stable = sum(r["verdict"] != "unstable" for r in rows.values())
     held = sum(bool(r["certified"]) for r in rows.values())
     pairs = [c for c in rows if before[c]["verdict"] != "unstable"]
-    ok = sum(within(rows[c], before[c]) for c in pairs)
+    ok = sum(within_budget(rows[c], before[c]) for c in pairs)
     return stable, held, ok, len(pairs)
-
-
-def within(after: dict, before: dict) -> bool:
-    return after["compliance_rmse_mm"] <= COMPLIANCE_BUDGET * before["compliance_rmse_mm"]
 
 
 def mechanism(folder: Path, r: dict, critical: float = 3.5) -> str:
@@ -77,7 +73,7 @@ def main(argv: list[str]) -> int:
         b, p, a = before[c], was[c], now[c]
         stable_changed = (p["verdict"] == "unstable") != (a["verdict"] == "unstable") or p["certified"] != a["certified"]
         pair = b["verdict"] != "unstable"
-        if stable_changed or (pair and within(p, b) != within(a, b)):
+        if stable_changed or (pair and within_budget(p, b) != within_budget(a, b)):
             ratio = (f"{p['compliance_rmse_mm'] / b['compliance_rmse_mm']:.3g}, {a['compliance_rmse_mm'] / b['compliance_rmse_mm']:.3g}"
                      if pair else "")
             state = [f"{r['verdict']} ({'holds' if r['certified'] else 'fails'})" for r in (p, a)]
@@ -87,7 +83,7 @@ def main(argv: list[str]) -> int:
         print("| --- | --- | --- | --- | --- | --- | --- |")
         for c in sorted(now, key=str):
             b, a = before[c], now[c]
-            if b["verdict"] != "unstable" and not within(a, b):
+            if b["verdict"] != "unstable" and not within_budget(a, b):
                 found = mechanism(source[c], a) if c in source else "(not rerun)"
                 print(f"| {c[0]} | {c[1]} | {c[2]:g} | {c[3]:g} | {c[4]:g} | "
                       f"{a['compliance_rmse_mm'] / b['compliance_rmse_mm']:.3g} | {found} |")

@@ -226,6 +226,16 @@ def run_study(scenario_file: str | None, spec: StudySpec, out: Path, *, workers:
     return rows
 
 
+def compliance_ratio(stabilized: dict, plain: dict) -> float:
+    """Compliance RMSE of a stabilized row over its `none` twin's (NaN if the twin's is not positive)."""
+    return stabilized["compliance_rmse_mm"] / plain["compliance_rmse_mm"] if plain["compliance_rmse_mm"] > 0 else float("nan")
+
+
+def within_budget(stabilized: dict, plain: dict) -> bool:
+    """The Goal's budget: the stabilizer costs at most COMPLIANCE_BUDGET times the twin's compliance RMSE."""
+    return bool(compliance_ratio(stabilized, plain) <= COMPLIANCE_BUDGET)
+
+
 def compliance_costs(rows: Sequence[dict]) -> list[dict]:
     """Per stabilized cell whose unstabilized twin was not unstable: compliance RMSE with the
     stabilizer over without (the budget is COMPLIANCE_BUDGET)."""
@@ -236,9 +246,8 @@ def compliance_costs(rows: Sequence[dict]) -> list[dict]:
         twin = plain.get((r["scenario"], r["controller"], r["sensing"], r["k_h"], r["mass"], r["damping"]))
         if r["stabilizer"] == "none" or twin is None or twin["verdict"] == "unstable":
             continue
-        ratio = r["compliance_rmse_mm"] / twin["compliance_rmse_mm"] if twin["compliance_rmse_mm"] > 0 else float("nan")
         costs.append({**{k: r[k] for k in ("scenario", "controller", "sensing", "stabilizer", "k_h", "mass", "damping")},
-                      "ratio": ratio, "within_budget": bool(ratio <= COMPLIANCE_BUDGET)})
+                      "ratio": compliance_ratio(r, twin), "within_budget": within_budget(r, twin)})
     return costs
 
 
