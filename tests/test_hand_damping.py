@@ -156,3 +156,16 @@ def test_sensor_energy_refuses_a_contact_observer_by_name():
     with pytest.raises(ConfigError, match=r"sensor_energy.*contact_observer"):
         sensor_scenario("{admittance: {lag_damping: {contact_observer: true}}}").validate()
     sensor_scenario("{admittance: {lag_damping: {contact_observer: true, sensor_energy: false}}}").validate()
+
+
+def test_sensor_input_inverts_the_sensors_recursion_sample_by_sample():
+    from ftismc_drake.systems.stabilizers.lag_damping import sensor_input
+
+    a = 0.7
+    u = np.random.default_rng(3).normal(size=(40, 2))
+    y = np.zeros((41, 2))
+    for k in range(40):
+        y[k + 1] = a * y[k] + (1 - a) * u[k]  # force_sensor.py's low-pass
+    given = np.array([sensor_input(y[k + 1], y[k], a) for k in range(40)])
+    np.testing.assert_allclose(given, u, rtol=0, atol=1e-13)
+    assert not np.allclose(sensor_input(y[2], y[1], 0.5), u[1])  # the pole matters

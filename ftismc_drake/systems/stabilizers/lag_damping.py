@@ -224,6 +224,12 @@ def sensor_lag(cutoff_hz: float, rate_hz: float) -> float:
     return float(h / (1.0 - a) + 0.5 * h)
 
 
+def sensor_input(read: np.ndarray, previous: np.ndarray, pole: float) -> np.ndarray:
+    """u_{k-1} = (y_k - a y_{k-1}) / (1 - a): the force the F/T sensor's low-pass (force_sensor.py,
+    pole a) was given one sample before it read y_k (the module docstring's sensor_energy)."""
+    return (read - pole * previous) / (1.0 - pole)
+
+
 def stiffness_step(num: float, den: float, force: np.ndarray, previous: np.ndarray, velocity: np.ndarray,
                    period: float, params: LagDampingParams,
                    sums: np.ndarray | None = None, last: float = 0.0) -> tuple[float, float, float]:
@@ -404,9 +410,9 @@ class LagDamping(LeafSystem):
             if self._pole is None:
                 energy = observed_energy(x[3 + d], force, velocity, self.period, self.lag, previous)
             else:
-                # The sensor's recursion inverted: the force it was given one sample ago, with that sample's velocity.
-                given = (force - self._pole * previous) / (1.0 - self._pole)
-                energy = x[3 + d] + self.period * float(given @ x[self._velocity_index: self._velocity_index + d])
+                # The force the sensor was given one sample ago, with that sample's velocity.
+                energy = observed_energy(x[3 + d], sensor_input(force, previous, self._pole),
+                                         x[self._velocity_index: self._velocity_index + d], self.period)
             joints = self._plant_state.Eval(context)[self._nq:] if self._plant_state is not None else np.zeros(0)
             torque = self._torque.Eval(context) if self._torque is not None else np.zeros(0)
             held = float(self._stored.Eval(context)[0]) if self._stored is not None else 0.0
