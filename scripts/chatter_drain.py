@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ftismc_drake.runs.certificate import absorbed_energy
+from ftismc_drake.runs.metrics import fast_part
 from ftismc_drake.station.diagram import build_diagram
 from ftismc_drake.station.scenario import load_scenario
 from ftismc_drake.studies.stability import Cell, StudySpec, cell_scenario
@@ -44,10 +45,7 @@ def main() -> None:
     certified = absorbed_energy(t, f, xdot)
     by_position = np.concatenate([[0.0], np.cumsum(np.sum(0.5 * (f[:, 1:] + f[:, :-1]) * np.diff(x, axis=1), axis=0))])
     damper = np.concatenate([[0.0], np.cumsum(np.diff(t) * a.human_damping * np.sum(xdot[:, 1:] ** 2, axis=0))])
-    window = 21
-    half = window // 2  # the ends padded with their own values, so a steady velocity has no fast part
-    fast = xdot - np.vstack([np.convolve(np.pad(row, half, mode="edge"), np.ones(window) / window, mode="valid")
-                             for row in xdot])
+    fast = fast_part(xdot, 21)
     print("| t (s) | E, certificate (J) | E, position increments (J) | hand's damping (J) | fast J v RMS (m/s) |")
     print("| --- | --- | --- | --- | --- |")
     for time in (1.0, 1.5, 2.0, 3.0, 5.0, 7.0, t[-1]):

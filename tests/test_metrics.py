@@ -106,3 +106,17 @@ def test_limit_ratios_on_both_sides_of_the_limit():
     assert metrics.peak_ratio(np.array([[5.0, -2.0], [-1.0, 0.5]]), [5.0, 0.5]) == [1.0, 2.0]  # at the limit: 1
     assert metrics.peak_ratio(np.array([[3.0], [-4.0]]), [2.0, 8.0]) == [1.5, 0.5]  # each row its own limit
     assert metrics.peak_ratio(np.zeros((1, 0)), [math.inf]) == [None]
+
+
+
+def test_fast_part_removes_the_moving_average_and_keeps_a_sample_to_sample_switch():
+    from ftismc_drake.runs.metrics import fast_part
+
+    np.testing.assert_allclose(fast_part(np.full((2, 50), 3.0)), 0.0, atol=1e-15)  # roundoff of the sum of 21
+    switch = 0.04 * (-1.0) ** np.arange(60)
+    fast = fast_part(np.vstack([3.0 + switch, -switch]))
+    # Inside, 11 of the 21 samples share the centre's sign: the average is +-0.04 / 21.
+    np.testing.assert_allclose(fast[0, 10:-10], switch[10:-10] * 20 / 21, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(fast[1, 10:-10], -switch[10:-10] * 20 / 21, rtol=0, atol=1e-15)
+    ramp = np.linspace(0.0, 1.0, 80)[None, :]
+    np.testing.assert_allclose(fast_part(ramp)[:, 10:-10], 0.0, atol=1e-12)  # a ramp's average is itself

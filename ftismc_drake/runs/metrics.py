@@ -22,6 +22,15 @@ def rmse_after(t: np.ndarray, e: np.ndarray, t0: float) -> np.ndarray:
     return rmse(window) if window.shape[1] else np.full(e.shape[0], np.nan)
 
 
+def fast_part(signal: np.ndarray, window: int = 21) -> np.ndarray:
+    """Each row of `signal` (axes x samples) less its centred moving average over `window`
+    samples (odd), the ends padded with their own values so a steady signal has no fast part:
+    the switching a sliding mode adds above the motion (docs/stability.md)."""
+    half = window // 2
+    kernel = np.ones(window) / window
+    return signal - np.vstack([np.convolve(np.pad(row, half, mode="edge"), kernel, mode="valid") for row in signal])
+
+
 def _floats(values: np.ndarray) -> list[float | None]:
     """JSON-ready list; NaN (no samples) becomes None."""
     return [None if np.isnan(v) else float(v) for v in values]
