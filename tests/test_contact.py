@@ -2,6 +2,8 @@
 tool sphere at the end effector and a box, at the stiffness the scenario asks for, logged and
 scored."""
 
+import json
+
 import numpy as np
 import pytest
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
@@ -152,3 +154,15 @@ def test_contact_observer_reads_the_push_and_the_table_together_at_rest():
     np.testing.assert_allclose(read(), 0.0, atol=0.05)
     with pytest.raises(ConfigError, match="contact_observer"):
         apply_overrides(s, "{sensing: {force: observer}}").validate()
+
+
+def test_run_prints_the_compliance_with_the_tables_force_on_a_table_only(tmp_path, capsys):
+    from ftismc_drake.cli import main
+
+    assert main(["run", "--scenario", "paper_table.yaml", "--controller", "ctc", "--duration", "1.2",
+                 "--out", str(tmp_path / "table")]) == 0
+    table = json.loads((tmp_path / "table" / "summary.json").read_text())
+    shown = "[" + ", ".join(f"{v:.3e}" for v in table["compliance_rmse_total"]) + "]"
+    assert f"(with the table's force {shown} m)" in capsys.readouterr().out
+    assert main(["run", "--controller", "ctc", "--duration", "1.2", "--out", str(tmp_path / "free")]) == 0
+    assert "table's force" not in capsys.readouterr().out

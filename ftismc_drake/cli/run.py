@@ -68,9 +68,12 @@ def main(args: argparse.Namespace) -> int:
         print(certificate_line(s["certificate"]))
         return 1
     compliance = [v for v in s["compliance_rmse"] if v is not None]
+    total = [v for v in s.get("compliance_rmse_total") or [] if v is not None]
+    with_table = f" (with the table's force {vector_text(total, '.3e')} m)" if total else ""
     force = s["force_estimate_rmse"]
     sensed = f", force estimate rmse {vector_text(force, '.3g')} N" if force and s["sensing"] != "truth" else ""
-    print(f"{name}: rmse {vector_text(s['rmse'], '.3e')} m, compliance rmse {vector_text(compliance, '.3e')} m{sensed}, "
+    print(f"{name}: rmse {vector_text(s['rmse'], '.3e')} m, compliance rmse {vector_text(compliance, '.3e')} m"
+          f"{with_table}{sensed}, "
           f"{settling_text(s['settling_time'], s['settling_band'])}, wall {s['wall_s']} s -> {out}")
     if s.get("torque_limit") is not None or "peak_velocity_ratio" in s or "min_position_margin" in s:
         print(limits_line(s, result.logs))
