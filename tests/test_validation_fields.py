@@ -106,6 +106,7 @@ DOMAINS = {
     "admittance.lag_damping.need_damping_ratio": NONNEGATIVE,
     "admittance.lag_damping.need_joint_speed": ("0 <= x <= 1 (0: off)", [-1e-3, 1.5, NAN, INF]),
     "admittance.lag_damping.need_torque": ("0 <= x <= 1 (0: off)", [-1e-3, 1.5, NAN, INF]),
+    "admittance.lag_damping.need_torque_repeat": NONNEGATIVE,
     "admittance.lag_damping.need_energy": NONNEGATIVE,
     "admittance.lag_damping.hand_damping": NONNEGATIVE,
     "metrics.certificate.peak_speed": POSITIVE,

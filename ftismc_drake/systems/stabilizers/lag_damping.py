@@ -51,7 +51,10 @@ the first sign the arm's joint speeds against their limits, before the robot's o
 reflex stops it (Flacco, De Luca and Khatib 2015, IEEE T-RO 31(3), slow the task as a joint
 nears its velocity bound; here the admittance's reference is slowed by its damping), the second
 the controller's torque command against the actuators' limits (the inner loop can no longer
-follow the reference it is given), the third the energy the port has given back, W_k the passivity observer's sum of the force read and the
+follow the reference it is given; with `need_torque_repeat` T_r > 0 only once the command passes
+s_on again at least T_r after it first did: a limit reached in one swing is a transient the loop
+may ride out, a limit reached swing after swing is an oscillation held against the actuators'
+clip), the third the energy the port has given back, W_k the passivity observer's sum of the force read and the
 port velocity (Hannaford and Ryu 2002, eq 7; with the lag term of passivity.py). Detection then
 damping, as Dimeas and Aspragathos 2016 raise the damping on their index; the variable
 admittance's fall time returns the damping once the sign is gone.
@@ -142,6 +145,9 @@ class LagDampingParams:
     need_torque: s_on, the share of a joint's torque limit (0 <= s_on <= 1; 0: not a sign) above which the
         controller's torque command is a sign of need.
     need_energy: E_on, J (>= 0): the port's observed energy below -E_on is a sign of need.
+    need_torque_repeat: T_r, s (>= 0): the torque sign counts only when the command passes s_on
+        at least T_r after the first sample at which it did (module docstring); 0 (the default):
+        from the first sample.
     model_gate: the lag term gamma tau_l K_hat counts only while the coupled linear model (module
         docstring) is unstable at K_hat; false (the default): always.
     sensor_lag: with sensing.force "sensor", tau_l is the F/T sensor's own lag (`sensor_lag`:
@@ -183,6 +189,7 @@ class LagDampingParams:
     need_damping_ratio: float = 0.0
     need_joint_speed: float = 0.0
     need_torque: float = 0.9
+    need_torque_repeat: float = 0.0
     need_energy: float = 0.001
     model_gate: bool = False
     sensor_lag: bool = False
@@ -209,6 +216,7 @@ class LagDampingParams:
             raise ConfigError(f"{prefix}.need_torque", f"must be in [0, 1] (a share of the torque limit; 0: off), "
                                                        f"got {self.need_torque}")
         require_nonnegative(f"{prefix}.need_energy", self.need_energy)
+        require_nonnegative(f"{prefix}.need_torque_repeat", self.need_torque_repeat)
         require_nonnegative(f"{prefix}.hand_damping", self.hand_damping)
         if self.need_stored_energy and not self.need_damping_ratio > 0:
             raise ConfigError(f"{prefix}.need_stored_energy", "needs need_damping_ratio > 0 (it is the need-driven "
@@ -330,6 +338,8 @@ class LagDamping(LeafSystem):
     (the F/T sensor's a, params.sensor_energy) and the need-driven term the energy sign sums the
     sensor's inverted filter and the state gains v_{k-1} (d). With params.need_stored_energy (and
     the need-driven term) input `stored_energy` (1), J: eq 10's H (VariableAdmittance's output).
+    With params.need_torque_repeat > 0 (and the torque read) the state gains [passed; t_first]:
+    whether and when the command first passed s_on.
     """
 
     def __init__(self, d: int, period: float, lag: float, params: LagDampingParams, mass: float = 0.0,
@@ -363,7 +373,9 @@ class LagDamping(LeafSystem):
         self._drift_index = self._gate_index + (1 if self._gate else 0)
         self._pole = sensor_pole if self._need else None
         self._velocity_index = self._drift_index + (1 + 2 * d if params.estimate_drift else 0)
-        self._state = self.DeclareDiscreteState(self._velocity_index + (d if self._pole is not None else 0))
+        self._repeat_index = self._velocity_index + (d if self._pole is not None else 0)
+        self._repeat = params.need_torque_repeat if self._need and np.size(torque_limit) and params.need_torque > 0 else 0.0
+        self._state = self.DeclareDiscreteState(self._repeat_index + (2 if self._repeat > 0 else 0))
         if self._need:
             n = self._limit.size
             if n and num_positions is None:
@@ -416,12 +428,21 @@ class LagDamping(LeafSystem):
             joints = self._plant_state.Eval(context)[self._nq:] if self._plant_state is not None else np.zeros(0)
             torque = self._torque.Eval(context) if self._torque is not None else np.zeros(0)
             held = float(self._stored.Eval(context)[0]) if self._stored is not None else 0.0
-            signs = need_signs(joints, self._limit, torque, self._torque_limit, energy - held, self.params)
-            state.append([energy, 1.0 if any(signs) else 0.0])
+            fast, clipped, low = need_signs(joints, self._limit, torque, self._torque_limit, energy - held, self.params)
+            if self._repeat > 0:  # [passed once; time of the first passing]: the limit reached again T_r later
+                passed, first = x[self._repeat_index: self._repeat_index + 2]
+                now = context.get_time()
+                if clipped and not passed > 0.5:
+                    passed, first = 1.0, now
+                clipped = clipped and now - first >= self._repeat
+                repeat_state = [passed, first]
+            state.append([energy, 1.0 if (fast or clipped or low) else 0.0])
         if self._gate:
             state.append([1.0 if self.model_unstable(k) else 0.0])
         if sums is not None:
             state.append(sums)
         if self._pole is not None:
             state.append(velocity)
+        if self._repeat > 0:
+            state.append(repeat_state)
         discrete_state.set_value(self._state, np.concatenate(state))
