@@ -18,6 +18,7 @@ import numpy as np
 
 from ftismc_drake.runs.certificate import absorbed_energy
 from ftismc_drake.runs.metrics import fast_part
+from ftismc_drake.runs.simulate import task_velocity
 from ftismc_drake.station.diagram import build_diagram
 from ftismc_drake.station.scenario import load_scenario
 from ftismc_drake.studies.stability import Cell, StudySpec, cell_scenario
@@ -40,8 +41,9 @@ def main() -> None:
     scenario = cell_scenario(load_scenario(a.scenario), cell, StudySpec(duration=a.duration, human_damping=a.human_damping))
     built = build_diagram(scenario, a.controller)
     with np.load(a.folder / "log.npz") as log:
-        t, q, v, x, f = (log[k] for k in ("t", "q", "v", "x", "f_e"))
-    xdot = np.column_stack([built.kinematics.jacobian(qk) @ vk for qk, vk in zip(q.T, v.T)])
+        logs = {k: log[k] for k in ("t", "q", "v", "x", "f_e")}
+    t, x, f = logs["t"], logs["x"], logs["f_e"]
+    xdot = task_velocity(built, logs)
     certified = absorbed_energy(t, f, xdot)
     by_position = np.concatenate([[0.0], np.cumsum(np.sum(0.5 * (f[:, 1:] + f[:, :-1]) * np.diff(x, axis=1), axis=0))])
     damper = np.concatenate([[0.0], np.cumsum(np.diff(t) * a.human_damping * np.sum(xdot[:, 1:] ** 2, axis=0))])

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ftismc_drake.studies.stability import read_rows, within_budget
+from ftismc_drake.studies.stability import compliance_ratio, read_rows, within_budget
 
 
 def key(r: dict) -> tuple:
@@ -74,8 +74,7 @@ def main(argv: list[str]) -> int:
         stable_changed = (p["verdict"] == "unstable") != (a["verdict"] == "unstable") or p["certified"] != a["certified"]
         pair = b["verdict"] != "unstable"
         if stable_changed or (pair and within_budget(p, b) != within_budget(a, b)):
-            ratio = (f"{p['compliance_rmse_mm'] / b['compliance_rmse_mm']:.3g}, {a['compliance_rmse_mm'] / b['compliance_rmse_mm']:.3g}"
-                     if pair else "")
+            ratio = f"{compliance_ratio(p, b):.3g}, {compliance_ratio(a, b):.3g}" if pair else ""
             state = [f"{r['verdict']} ({'holds' if r['certified'] else 'fails'})" for r in (p, a)]
             print(f"| {c[0]} | {c[1]} | {c[2]:g} | {c[3]:g} | {c[4]:g} | {b['verdict']} | {state[0]} | {state[1]} | {ratio} |")
     if show_mechanism:
@@ -86,7 +85,7 @@ def main(argv: list[str]) -> int:
             if b["verdict"] != "unstable" and not within_budget(a, b):
                 found = mechanism(source[c], a) if c in source else "(not rerun)"
                 print(f"| {c[0]} | {c[1]} | {c[2]:g} | {c[3]:g} | {c[4]:g} | "
-                      f"{a['compliance_rmse_mm'] / b['compliance_rmse_mm']:.3g} | {found} |")
+                      f"{compliance_ratio(a, b):.3g} | {found} |")
     return 0
 
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from ftismc_drake.runs.metrics import fast_part
-from ftismc_drake.runs.simulate import simulate
+from ftismc_drake.runs.simulate import simulate, task_velocity
 from ftismc_drake.station.diagram import build_diagram
 from ftismc_drake.station.scenario import apply_overrides, load_scenario
 from ftismc_drake.studies.stability import Cell, StudySpec, cell_scenario
@@ -20,8 +20,7 @@ def fast_port_speed(switching: str) -> float:
     settings = "{}" if switching == "sign" else "{gains: {switching: {kind: saturation, phi: %r}}}" % float(switching)
     scenario = apply_overrides(cell_scenario(load_scenario("paper.yaml"), CELL, StudySpec(duration=2.0)), settings)
     logs = simulate(scenario, CELL.controller).logs
-    kin = build_diagram(scenario, CELL.controller).kinematics
-    xdot = np.column_stack([kin.jacobian(q) @ v for q, v in zip(logs["q"].T, logs["v"].T)])
+    xdot = task_velocity(build_diagram(scenario, CELL.controller), logs)
     late = logs["t"] >= 1.5
     return float(np.sqrt(np.mean(np.sum(fast_part(xdot)[:, late] ** 2, axis=0))))
 

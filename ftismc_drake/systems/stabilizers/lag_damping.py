@@ -374,7 +374,7 @@ class LagDamping(LeafSystem):
         self._pole = sensor_pole if self._need else None
         self._velocity_index = self._drift_index + (1 + 2 * d if params.estimate_drift else 0)
         self._repeat_index = self._velocity_index + (d if self._pole is not None else 0)
-        self._repeat = params.need_torque_repeat if self._need and np.size(torque_limit) and params.need_torque > 0 else 0.0
+        self._repeat = params.need_torque_repeat if self._need and self._torque_limit.size and params.need_torque > 0 else 0.0
         self._state = self.DeclareDiscreteState(self._repeat_index + (2 if self._repeat > 0 else 0))
         if self._need:
             n = self._limit.size
