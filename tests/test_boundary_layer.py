@@ -30,7 +30,8 @@ def test_the_sampled_sign_chatters_at_its_step_and_a_layer_past_half_a_step_does
     step = (s.gains.switching.rho + s.gains.switching.epsilon) / s.control.rate_hz  # 0.041 m/s
     bound = step / 2
     sign = fast_port_speed("sign")
-    assert sign == pytest.approx(step, rel=0.05)  # measured 0.0408
-    # Either side of the bound by 7 %: 0.0353 m/s below it, 3e-5 m/s above it (measured).
+    # Measured over q0 offsets of 0 to 1e-6 rad (8 runs each): sign 0.991-0.997 of the step; 7 %
+    # below the bound 0.862 of it (0.0353 m/s); 7 % above it 3.248e-5 m/s in every run (no switching).
+    assert sign == pytest.approx(step, rel=0.05)
     assert fast_port_speed(repr(0.93 * bound)) > 0.75 * step
     assert fast_port_speed(repr(1.07 * bound)) < 1e-3 * step
